@@ -1,0 +1,15 @@
+"""granmix: granular temperatures of mixtures of inelastic hard spheres.
+
+Gaussian-approximation (Enskog-)Boltzmann kinetic theory of homogeneous heated
+and cooling mixtures (Barrat and Trizac, Granular Matter 4, 57 (2002)),
+generalised to N species and d dimensions, and a DSMC engine that tests it.
+"""
+
+from granmix.heating import (ElasticBath, EnergyInput, FreeCooling, GaussianThermostat, Tracer,
+                             WhiteNoise, heating_from_name)
+from granmix.mixture import Mixture, ParameterError
+
+__version__ = "0.1.0"
+
+__all__ = ["Mixture", "ParameterError", "WhiteNoise", "FreeCooling", "GaussianThermostat",
+           "ElasticBath", "Tracer", "EnergyInput", "heating_from_name", "__version__"]

@@ -1,0 +1,167 @@
+"""Heating mechanisms: how energy enters each species.
+
+Each mechanism is a frozen dataclass used both by the kinetic theory
+(:mod:`granmix.theory`) and by DSMC (:mod:`granmix.dsmc`).  The energy input
+FT_i is the rate of change of the species temperature T_i caused by the
+forcing alone (energy per time, k_B = 1), as in eq:T1T2 of Barrat and Trizac
+(2002).  Species indices are 0-based in Python (species "1" of the paper is
+index 0).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from granmix.mixture import ParameterError
+
+__all__ = ["WhiteNoise", "FreeCooling", "GaussianThermostat", "ElasticBath", "Tracer",
+           "EnergyInput", "HEATINGS", "heating_from_name"]
+
+
+def _positive(name: str, value) -> None:
+    if not (isinstance(value, (int, float, np.floating, np.integer))
+            and math.isfinite(value) and value > 0):
+        raise ParameterError(f"{name}: must be a finite number > 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class WhiteNoise:
+    """Stochastic thermostat: independent Gaussian kicks on every particle.
+
+    <xi_a(t) xi_b(t')> = xi0^2 delta_ab delta(t - t') per Cartesian component,
+    whatever the mass, so FT_i = m_i xi0^2 (section 3 of the paper, eq:gamma).
+
+    strength : xi0^2 [velocity^2 / time].
+    """
+
+    strength: float = 1.0
+    name = "white-noise"
+
+    def __post_init__(self):
+        _positive("noise", self.strength)
+
+    def energy_input(self, mixture, temperatures=None):
+        """FT_i = m_i xi0^2, shape (..., N)."""
+        return mixture.mass * self.strength
+
+
+@dataclass(frozen=True)
+class FreeCooling:
+    """Homogeneous cooling state: no forcing, all cooling rates equal.
+
+    The steady temperature *ratios* are those of the Gaussian thermostat
+    (the paper, end of section 2).  ``temperature`` is the mixture temperature
+    T = sum_i n_i T_i / sum_i n_i at which the species temperatures and the
+    common cooling rate zeta are reported [energy].
+    """
+
+    temperature: float = 1.0
+    name = "free-cooling"
+
+    def __post_init__(self):
+        _positive("temperature", self.temperature)
+
+
+@dataclass(frozen=True)
+class GaussianThermostat:
+    """Deterministic force zeta(t) v on every particle, zeta chosen so that the
+    mixture temperature stays at ``temperature``: FT_i = zeta T_i.
+
+    Its steady state is the homogeneous cooling state in scaled form.
+    """
+
+    temperature: float = 1.0
+    name = "gaussian-thermostat"
+
+    def __post_init__(self):
+        _positive("temperature", self.temperature)
+
+
+@dataclass(frozen=True)
+class ElasticBath:
+    """Biben, Martin and Piasecki: species ``bath`` is held at a Gaussian of
+    fixed ``temperature``; the other species receive no forcing (FT = 0) and
+    are heated only by collisions with it (eq:biben for two species in 3D,
+    where alpha_22 = alpha_12 = 1 and alpha_11 < 1).
+
+    bath : 0-based index of the bath species (default 1, the paper's species 2).
+    temperature : bath temperature [energy].
+    """
+
+    bath: int = 1
+    temperature: float = 1.0
+    name = "elastic-bath"
+
+    def __post_init__(self):
+        _positive("temperature", self.temperature)
+        if not isinstance(self.bath, (int, np.integer)) or self.bath < 0:
+            raise ParameterError(f"bath: must be a species index >= 0, got {self.bath!r}")
+
+
+@dataclass(frozen=True)
+class Tracer:
+    """Tracer limit (Martin and Piasecki): species ``tracer`` at vanishing
+    density, no forcing, in a bath of all the other species held at
+    ``temperature``.  For two species gamma = (1 + alpha12)/(2 + (m2/m1)(1 - alpha12)).
+    """
+
+    tracer: int = 0
+    temperature: float = 1.0
+    name = "tracer"
+
+    def __post_init__(self):
+        _positive("temperature", self.temperature)
+        if not isinstance(self.tracer, (int, np.integer)) or self.tracer < 0:
+            raise ParameterError(f"tracer: must be a species index >= 0, got {self.tracer!r}")
+
+
+@dataclass(frozen=True)
+class EnergyInput:
+    """Any user-given energy input per species.
+
+    power : a sequence of N constants FT_i [energy/time], or a callable
+        ``power(temperatures) -> FT`` taking and returning arrays of shape (N,).
+    """
+
+    power: tuple | Callable
+    name = "energy-input"
+
+    def __post_init__(self):
+        if not callable(self.power):
+            arr = np.asarray(self.power, dtype=float)
+            if arr.ndim == 0 or np.any(~np.isfinite(arr)) or np.any(arr < 0):
+                raise ParameterError("power: give one finite value >= 0 per species")
+            if not np.any(arr > 0):
+                raise ParameterError("power: at least one species needs a positive energy input")
+            object.__setattr__(self, "power", tuple(float(x) for x in arr))
+
+    @property
+    def is_constant(self) -> bool:
+        return not callable(self.power)
+
+    def energy_input(self, mixture, temperatures=None):
+        if self.is_constant:
+            arr = np.asarray(self.power)
+            if arr.shape[-1] != mixture.n_species:
+                raise ParameterError(
+                    f"power: expected {mixture.n_species} values, got {arr.shape[-1]}")
+            return np.broadcast_to(arr, mixture.batch_shape + arr.shape)
+        return np.asarray(self.power(temperatures), dtype=float)
+
+
+HEATINGS = {cls.name: cls for cls in
+            (WhiteNoise, FreeCooling, GaussianThermostat, ElasticBath, Tracer, EnergyInput)}
+
+
+def heating_from_name(name: str, **options):
+    """Build a heating from its command-line name (``white-noise``, ...)."""
+    try:
+        cls = HEATINGS[name]
+    except KeyError:
+        raise ParameterError(
+            f"heating: unknown mechanism {name!r}; choose one of {', '.join(HEATINGS)}") from None
+    return cls(**options)

@@ -1,0 +1,285 @@
+"""The mixture: species, their mechanical properties and the pair correlations.
+
+Units are the user's own, consistently: masses m_i [mass], diameters sigma_i
+[length], number densities n_i [length^-d], temperatures in energy units
+(k_B = 1).  Every array field has the species on its last axis (the
+restitution matrix on its last two) and may carry leading *batch* axes, so
+that one :class:`Mixture` can describe many parameter points at once; the
+theory solvers broadcast over them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from granmix import correlation as _correlation
+
+__all__ = ["Mixture", "ParameterError", "restitution_matrix", "sphere_volume",
+           "close_packing"]
+
+
+class ParameterError(ValueError):
+    """A parameter is outside its allowed range; the message names it."""
+
+
+def sphere_volume(dim: int) -> float:
+    """Volume of the unit-diameter ball in ``dim`` dimensions, pi^(d/2)/Gamma(d/2+1)/2^d."""
+    return math.pi ** (dim / 2) / math.gamma(dim / 2 + 1) / 2.0**dim
+
+
+def close_packing(dim: int) -> float:
+    """Densest packing fraction of equal balls in ``dim`` dimensions.
+
+    1 in 1D, pi/(2 sqrt 3) (hexagonal) in 2D, pi/(3 sqrt 2) (fcc) in 3D; above
+    3D the lattice bound of the checkerboard D_d lattice is used.  A packing
+    fraction at or above this value is refused.
+    """
+    if dim == 1:
+        return 1.0
+    if dim == 2:
+        return math.pi / (2.0 * math.sqrt(3.0))
+    if dim == 3:
+        return math.pi / (3.0 * math.sqrt(2.0))
+    # D_d lattice: packing radius 1/sqrt(2), covolume 2
+    return sphere_volume(dim) * 2.0**dim * (1.0 / math.sqrt(2.0)) ** dim / 2.0
+
+
+def restitution_matrix(value, n_species: int) -> np.ndarray:
+    """Build the symmetric restitution matrix alpha_ij.
+
+    ``value`` may be a scalar (all pairs), an (..., N, N) array, or a mapping
+    of 1-based pair labels to values, e.g. ``{"11": 0.7, "22": 0.9, "12": 0.8}``
+    (pairs not given default to 1, elastic; "21" is the same as "12").
+    """
+    if isinstance(value, Mapping):
+        mat = np.ones((n_species, n_species))
+        for key, val in value.items():
+            label = str(key).strip()
+            if len(label) != 2 or not label.isdigit():
+                raise ParameterError(
+                    f"alpha: pair label {label!r} must be two species digits like '12'")
+            i, j = int(label[0]) - 1, int(label[1]) - 1
+            if not (0 <= i < n_species and 0 <= j < n_species):
+                raise ParameterError(
+                    f"alpha: pair {label!r} names a species outside 1..{n_species}")
+            mat[i, j] = mat[j, i] = float(val)
+        return mat
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0 or (arr.ndim >= 1 and arr.shape[-1] != n_species):
+        return np.broadcast_to(arr[..., None, None], arr.shape + (n_species, n_species)).copy()
+    if arr.ndim >= 2 and arr.shape[-2:] == (n_species, n_species):
+        return arr
+    raise ParameterError(
+        f"alpha: expected a scalar or an {n_species}x{n_species} matrix, got shape {arr.shape}")
+
+
+def _species_array(name: str, value, n_species: int | None = None) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        raise ParameterError(f"{name}: give one value per species")
+    if n_species is not None and arr.shape[-1] != n_species:
+        raise ParameterError(
+            f"{name}: expected {n_species} values (one per species), got {arr.shape[-1]}")
+    return arr
+
+
+@dataclass(frozen=True)
+class Mixture:
+    """A homogeneous mixture of N species of smooth inelastic hard spheres.
+
+    Parameters
+    ----------
+    mass : (..., N) masses m_i > 0.
+    diameter : (..., N) diameters sigma_i > 0.
+    density : (..., N) number densities n_i >= 0 (absolute, [length^-d]).
+        A zero density is allowed (a tracer species) as long as one species
+        has a positive density.
+    restitution : (..., N, N) symmetric restitution coefficients alpha_ij in [0, 1].
+    dim : space dimension d >= 1.
+    correlation : pair correlation at contact chi_ij: ``"boltzmann"`` (all 1,
+        the dilute limit), ``"bmcsl"`` (3D), ``"jenkins-mancini"`` (2D), or an
+        explicit (..., N, N) symmetric matrix.
+
+    Use :meth:`create` (any input forms, packing fraction) rather than the raw
+    constructor.  The packing fraction is
+    phi = sum_i n_i v_d sigma_i^d with v_d the unit-diameter ball volume.
+    """
+
+    mass: np.ndarray
+    diameter: np.ndarray
+    density: np.ndarray
+    restitution: np.ndarray
+    dim: int = 3
+    correlation: str | np.ndarray = "boltzmann"
+    _chi: np.ndarray = field(default=None, repr=False, compare=False)
+
+    # ------------------------------------------------------------------ build
+    @classmethod
+    def create(cls, mass, diameter=None, density=None, restitution=1.0, *, dim=3,
+               correlation="boltzmann", packing=None) -> Mixture:
+        """Build and validate a mixture.
+
+        ``diameter`` and ``density`` default to 1 for every species.  With
+        ``packing`` given, ``density`` only fixes the composition (number
+        fractions) and the absolute densities follow from the packing fraction.
+        """
+        mass = _species_array("mass", mass)
+        n = mass.shape[-1]
+        diameter = _species_array("diameter", np.ones(n) if diameter is None else diameter, n)
+        density = _species_array("density", np.ones(n) if density is None else density, n)
+        if not isinstance(dim, (int, np.integer)) or isinstance(dim, bool) or dim < 1:
+            raise ParameterError(f"dim: must be an integer >= 1, got {dim!r}")
+        dim = int(dim)
+        alpha = restitution_matrix(restitution, n)
+        if packing is not None:
+            packing = np.asarray(packing, dtype=float)
+            if np.any(~np.isfinite(packing)) or np.any(packing < 0):
+                raise ParameterError(f"packing: must be >= 0, got {packing}")
+            if np.any(density < 0) or np.any(np.sum(density, axis=-1) <= 0):
+                raise ParameterError("density: number fractions must be >= 0 with a positive sum")
+            unit = np.sum(density * sphere_volume(dim) * diameter**dim, axis=-1)
+            density = density * (packing / unit)[..., None]
+        return cls(mass=mass, diameter=diameter, density=density, restitution=alpha,
+                   dim=dim, correlation=correlation)
+
+    @classmethod
+    def binary(cls, mass_ratio=1.0, size_ratio=1.0, density_ratio=1.0, restitution=1.0,
+               *, dim=3, correlation="boltzmann", packing=None) -> Mixture:
+        """Binary mixture with m1 = sigma1 = n1 = 1 and m2/m1, sigma2/sigma1, n2/n1 given.
+
+        Ratios may be arrays (they broadcast into batch axes).
+        """
+        mr, sr, dr = np.broadcast_arrays(*(np.asarray(x, dtype=float)
+                                           for x in (mass_ratio, size_ratio, density_ratio)))
+        one = np.ones_like(mr)
+        mass = np.stack([one, mr], axis=-1)
+        diameter = np.stack([one, sr], axis=-1)
+        density = np.stack([one, dr], axis=-1)
+        alpha = np.asarray(restitution, dtype=float) if not isinstance(restitution, Mapping) \
+            else restitution
+        alpha = restitution_matrix(alpha, 2)
+        return cls.create(mass, diameter, density, alpha, dim=dim,
+                          correlation=correlation, packing=packing)
+
+    def __post_init__(self):
+        for name in ("mass", "diameter", "density", "restitution"):
+            object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=float))
+        n = self.mass.shape[-1]
+        if self.diameter.shape[-1] != n or self.density.shape[-1] != n:
+            raise ParameterError("mass, diameter, density: one value per species each")
+        if self.restitution.shape[-2:] != (n, n):
+            raise ParameterError(f"alpha: must be an {n}x{n} matrix")
+        if not (isinstance(self.dim, (int, np.integer)) and self.dim >= 1):
+            raise ParameterError(f"dim: must be an integer >= 1, got {self.dim!r}")
+        if np.any(~np.isfinite(self.mass)) or np.any(self.mass <= 0):
+            raise ParameterError(f"mass: must be > 0 and finite, got {_show(self.mass)}")
+        if np.any(~np.isfinite(self.diameter)) or np.any(self.diameter <= 0):
+            raise ParameterError(f"diameter: must be > 0 and finite, got {_show(self.diameter)}")
+        if np.any(~np.isfinite(self.density)) or np.any(self.density < 0):
+            raise ParameterError(f"density: must be >= 0 and finite, got {_show(self.density)}")
+        if np.any(np.sum(self.density, axis=-1) <= 0):
+            raise ParameterError("density: at least one species needs a positive density")
+        a = self.restitution
+        if np.any(~np.isfinite(a)) or np.any(a < 0) or np.any(a > 1):
+            raise ParameterError(f"alpha: restitution coefficients must lie in [0, 1], got {_show(a)}")
+        if not np.allclose(a, np.swapaxes(a, -1, -2), rtol=0, atol=1e-14):
+            raise ParameterError("alpha: the restitution matrix must be symmetric (alpha_ij = alpha_ji)")
+        phi = self.packing
+        limit = close_packing(self.dim)
+        model = self.correlation
+        if isinstance(model, str):
+            if model not in _correlation.MODELS:
+                raise ParameterError(
+                    f"chi: unknown model {model!r}; choose one of {', '.join(_correlation.MODELS)}")
+            if model != "boltzmann" and np.any(phi >= limit):
+                raise ParameterError(
+                    f"packing: {_show(phi)} is at or past close packing {limit:.4f} in {self.dim}D")
+            chi = _correlation.MODELS[model](self)
+        else:
+            chi = np.asarray(model, dtype=float)
+            if chi.shape[-2:] != (n, n):
+                raise ParameterError(f"chi: an explicit matrix must be {n}x{n}")
+            if np.any(~np.isfinite(chi)) or np.any(chi <= 0):
+                raise ParameterError("chi: pair correlations must be > 0 and finite")
+            if not np.allclose(chi, np.swapaxes(chi, -1, -2), rtol=1e-12, atol=0):
+                raise ParameterError("chi: the matrix must be symmetric")
+            object.__setattr__(self, "correlation", chi)
+        object.__setattr__(self, "_chi", np.asarray(chi, dtype=float))
+
+    # ------------------------------------------------------------- properties
+    @property
+    def n_species(self) -> int:
+        return self.mass.shape[-1]
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        """Shape of the leading parameter axes (``()`` for a single point)."""
+        return np.broadcast_shapes(self.mass.shape[:-1], self.diameter.shape[:-1],
+                                   self.density.shape[:-1], self.restitution.shape[:-2],
+                                   self._chi.shape[:-2])
+
+    @property
+    def packing(self) -> np.ndarray:
+        """Packing (volume or area) fraction phi = sum_i n_i v_d sigma_i^d."""
+        return np.sum(self.density * sphere_volume(self.dim) * self.diameter**self.dim, axis=-1)
+
+    @property
+    def number_fraction(self) -> np.ndarray:
+        """x_i = n_i / sum_j n_j."""
+        return self.density / np.sum(self.density, axis=-1, keepdims=True)
+
+    @property
+    def pair_diameter(self) -> np.ndarray:
+        """sigma_ij = (sigma_i + sigma_j)/2, shape (..., N, N)."""
+        return 0.5 * (self.diameter[..., :, None] + self.diameter[..., None, :])
+
+    @property
+    def pair_correlation(self) -> np.ndarray:
+        """chi_ij, the pair correlation at contact, shape (..., N, N)."""
+        return self._chi
+
+    def replace(self, **changes) -> Mixture:
+        """A copy with some fields changed (validated again)."""
+        if "correlation" not in changes and not isinstance(self.correlation, str):
+            changes["correlation"] = self.correlation
+        return dataclasses.replace(self, _chi=None, **changes)
+
+    def point(self, index) -> Mixture:
+        """The single-point mixture at batch ``index``."""
+        shape = self.batch_shape
+        n = self.n_species
+
+        def take(arr, extra):
+            return np.broadcast_to(arr, shape + arr.shape[arr.ndim - extra:])[index]
+
+        chi = self.correlation if isinstance(self.correlation, str) else take(self._chi, 2)
+        return Mixture(mass=take(self.mass, 1), diameter=take(self.diameter, 1),
+                       density=take(self.density, 1),
+                       restitution=take(self.restitution, 2).reshape(n, n), dim=self.dim,
+                       correlation=chi)
+
+    def to_dict(self) -> dict:
+        """Plain JSON-ready description (single point or nested lists)."""
+        out = {
+            "dim": self.dim,
+            "mass": self.mass.tolist(),
+            "diameter": self.diameter.tolist(),
+            "density": self.density.tolist(),
+            "alpha": self.restitution.tolist(),
+            "chi_model": self.correlation if isinstance(self.correlation, str) else "explicit",
+            "chi": self._chi.tolist(),
+            "packing": self.packing.tolist(),
+        }
+        return out
+
+
+def _show(arr) -> str:
+    arr = np.asarray(arr)
+    if arr.size <= 6:
+        return np.array2string(arr.ravel(), precision=6, separator=", ")
+    return f"array of shape {arr.shape} (min {arr.min():.6g}, max {arr.max():.6g})"

@@ -1,0 +1,80 @@
+"""Gaussian-level energy balance of each species (eq:T1T2 of Barrat and Trizac 2002).
+
+With Gaussian velocity distributions at temperatures T_i, the collisional
+rate of change of T_i is dT_i/dt|_coll = -L_i(T) with
+
+    L_i = m_i K_d sum_j chi_ij sigma_ij^(d-1) n_j mu_ji
+          [ mu_ji (1 - alpha_ij^2) g_ij^2 + 4 (1 + alpha_ij) (T_i - T_j)/(m_i + m_j) ] g_ij,
+
+    g_ij^2 = 2 T_i/m_i + 2 T_j/m_j,   mu_ji = m_j/(m_i + m_j),
+    K_d = pi^((d-1)/2) / (d Gamma(d/2)).
+
+The sum runs over all species j, the i-i term included: with j = i it is the
+paper's 2 (1 - alpha_ii^2) n_i chi_ii sigma_ii^(d-1) T_i^(3/2)/m_i^(3/2).  The
+steady state of eq:T1T2 is FT_i = L_i for every species.  L_i is
+homogeneous of degree 3/2 in the temperatures.
+
+Units: T [energy], m [mass], n [length^-d], sigma [length]; L_i [energy/time].
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["balance_constant", "collisional_loss", "cooling_rates", "collision_frequency",
+           "beta3"]
+
+
+def balance_constant(dim: int) -> float:
+    """K_d = pi^((d-1)/2) / (d Gamma(d/2)), the prefactor of eq:T1T2."""
+    return math.pi ** ((dim - 1) / 2) / (dim * math.gamma(dim / 2))
+
+
+def beta3(dim: int) -> float:
+    """beta_3 = pi^((d-1)/2)/Gamma((d+3)/2), the angular integral of eq:cooling."""
+    return math.pi ** ((dim - 1) / 2) / math.gamma((dim + 3) / 2)
+
+
+def _pair_terms(mixture, temperatures, density=None):
+    m = mixture.mass
+    T = np.asarray(temperatures, dtype=float)
+    n = mixture.density if density is None else density
+    mi, mj = m[..., :, None], m[..., None, :]
+    g2 = 2.0 * T[..., :, None] / mi + 2.0 * T[..., None, :] / mj
+    weight = mixture.pair_correlation * mixture.pair_diameter ** (mixture.dim - 1) * n[..., None, :]
+    return mi, mj, T, g2, weight
+
+
+def collisional_loss(mixture, temperatures, *, density=None) -> np.ndarray:
+    """L_i(T): minus the collisional rate of change of T_i, shape (..., N).
+
+    ``density`` overrides the number densities of the collision partners
+    (used for the tracer limit, where the tracer's own density is zero).
+    """
+    mi, mj, T, g2, weight = _pair_terms(mixture, temperatures, density)
+    alpha = mixture.restitution
+    mu_ji = mj / (mi + mj)
+    bracket = (mu_ji * (1.0 - alpha**2) * g2
+               + 4.0 * (1.0 + alpha) * (T[..., :, None] - T[..., None, :]) / (mi + mj))
+    pair = weight * mu_ji * bracket * np.sqrt(g2)
+    return mixture.mass * balance_constant(mixture.dim) * np.sum(pair, axis=-1)
+
+
+def cooling_rates(mixture, temperatures, *, density=None) -> np.ndarray:
+    """zeta_i = L_i / T_i [1/time], the collisional cooling rate of each species."""
+    return collisional_loss(mixture, temperatures, density=density) / np.asarray(temperatures)
+
+
+def collision_frequency(mixture, temperatures) -> np.ndarray:
+    """nu_i [1/time]: collisions per unit time of one particle of species i (Gaussian level).
+
+    nu_i = sum_j chi_ij sigma_ij^(d-1) n_j beta_1 <|g_ij|>, with
+    beta_1 = pi^((d-1)/2)/Gamma((d+1)/2) the hemisphere integral of sigma.ghat and
+    <|g_ij|> = sqrt(2T_i/m_i + 2T_j/m_j) Gamma((d+1)/2)/Gamma(d/2) the mean
+    relative speed, so nu_i = sum_j chi_ij sigma_ij^(d-1) n_j pi^((d-1)/2)/Gamma(d/2) g_ij.
+    """
+    mi, mj, T, g2, weight = _pair_terms(mixture, temperatures)
+    dim = mixture.dim
+    return np.sum(weight * np.sqrt(g2), axis=-1) * math.pi ** ((dim - 1) / 2) / math.gamma(dim / 2)
