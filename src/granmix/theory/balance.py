@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-__all__ = ["balance_constant", "collisional_loss", "cooling_rates", "collision_frequency",
+__all__ = ["balance_constant", "pair_weight", "energy_loss", "collisional_loss", "cooling_rates", "collision_frequency",
            "beta3"]
 
 
@@ -37,29 +37,34 @@ def beta3(dim: int) -> float:
     return math.pi ** ((dim - 1) / 2) / math.gamma((dim + 3) / 2)
 
 
-def _pair_terms(mixture, temperatures, density=None):
-    m = mixture.mass
-    T = np.asarray(temperatures, dtype=float)
-    n = mixture.density if density is None else density
-    mi, mj = m[..., :, None], m[..., None, :]
+def pair_weight(mixture, density=None) -> np.ndarray:
+    """w_ij = K_d chi_ij sigma_ij^(d-1) n_j, shape (..., N, N) [length^(d-1) / length^d]."""
+    n = mixture.density if density is None else np.asarray(density, dtype=float)
+    return (balance_constant(mixture.dim) * mixture.pair_correlation
+            * mixture.pair_diameter ** (mixture.dim - 1) * n[..., None, :])
+
+
+def energy_loss(mass, temperatures, weight, restitution) -> np.ndarray:
+    """L_i from plain arrays: masses (..., N), temperatures (..., N),
+    pair weights w_ij = K_d chi_ij sigma_ij^(d-1) n_j (..., N, N) and
+    restitution (..., N, N).  See the module docstring."""
+    T = temperatures
+    mi, mj = mass[..., :, None], mass[..., None, :]
     g2 = 2.0 * T[..., :, None] / mi + 2.0 * T[..., None, :] / mj
-    weight = mixture.pair_correlation * mixture.pair_diameter ** (mixture.dim - 1) * n[..., None, :]
-    return mi, mj, T, g2, weight
+    mu_ji = mj / (mi + mj)
+    bracket = (mu_ji * (1.0 - restitution**2) * g2
+               + 4.0 * (1.0 + restitution) * (T[..., :, None] - T[..., None, :]) / (mi + mj))
+    return mass * np.sum(weight * mu_ji * bracket * np.sqrt(g2), axis=-1)
 
 
 def collisional_loss(mixture, temperatures, *, density=None) -> np.ndarray:
-    """L_i(T): minus the collisional rate of change of T_i, shape (..., N).
+    """L_i(T): minus the collisional rate of change of T_i, shape (..., N) [energy/time].
 
     ``density`` overrides the number densities of the collision partners
     (used for the tracer limit, where the tracer's own density is zero).
     """
-    mi, mj, T, g2, weight = _pair_terms(mixture, temperatures, density)
-    alpha = mixture.restitution
-    mu_ji = mj / (mi + mj)
-    bracket = (mu_ji * (1.0 - alpha**2) * g2
-               + 4.0 * (1.0 + alpha) * (T[..., :, None] - T[..., None, :]) / (mi + mj))
-    pair = weight * mu_ji * bracket * np.sqrt(g2)
-    return mixture.mass * balance_constant(mixture.dim) * np.sum(pair, axis=-1)
+    T = np.asarray(temperatures, dtype=float)
+    return energy_loss(mixture.mass, T, pair_weight(mixture, density), mixture.restitution)
 
 
 def cooling_rates(mixture, temperatures, *, density=None) -> np.ndarray:
@@ -75,6 +80,8 @@ def collision_frequency(mixture, temperatures) -> np.ndarray:
     <|g_ij|> = sqrt(2T_i/m_i + 2T_j/m_j) Gamma((d+1)/2)/Gamma(d/2) the mean
     relative speed, so nu_i = sum_j chi_ij sigma_ij^(d-1) n_j pi^((d-1)/2)/Gamma(d/2) g_ij.
     """
-    mi, mj, T, g2, weight = _pair_terms(mixture, temperatures)
-    dim = mixture.dim
-    return np.sum(weight * np.sqrt(g2), axis=-1) * math.pi ** ((dim - 1) / 2) / math.gamma(dim / 2)
+    T = np.asarray(temperatures, dtype=float)
+    m = mixture.mass
+    g2 = 2.0 * T[..., :, None] / m[..., :, None] + 2.0 * T[..., None, :] / m[..., None, :]
+    # pair_weight carries K_d = pi^((d-1)/2)/(d Gamma(d/2)); the frequency needs d K_d
+    return mixture.dim * np.sum(pair_weight(mixture) * np.sqrt(g2), axis=-1)

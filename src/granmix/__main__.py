@@ -1,0 +1,3 @@
+from granmix.cli import main
+
+main()

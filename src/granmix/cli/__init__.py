@@ -1,0 +1,84 @@
+"""The ``granmix`` command line: a thin click layer over the library.
+
+Every sub-command lives in its own module and is registered here.  Parameter
+errors print one line naming the parameter and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+import click
+
+from granmix import __version__
+from granmix.mixture import ParameterError
+
+#: sub-command name -> "module:attribute"
+COMMANDS = {
+    "ratio": "granmix.cli.ratio:ratio",
+}
+
+
+#: options that take one value per species: ``--mass 1 3.6`` is read as ``--mass=1 3.6``
+MULTI_VALUE_OPTIONS = ("--mass", "--diameter", "--density", "--alpha")
+
+
+def join_multi_values(args):
+    """Gather the values after a per-species option up to the next option."""
+    out, i = [], 0
+    args = list(args)
+    while i < len(args):
+        tok = args[i]
+        if tok in MULTI_VALUE_OPTIONS:
+            values = []
+            i += 1
+            while i < len(args) and not (args[i].startswith("--") or args[i] in ("-h",)):
+                values.append(args[i])
+                i += 1
+            out.append(f"{tok}={' '.join(values)}")
+            continue
+        out.append(tok)
+        i += 1
+    return out
+
+
+class _LazyGroup(click.Group):
+    def main(self, args=None, *posargs, **kwargs):
+        if args is None:
+            args = sys.argv[1:]
+        return super().main(join_multi_values(args), *posargs, **kwargs)
+
+    def list_commands(self, ctx):
+        return sorted(COMMANDS)
+
+    def get_command(self, ctx, name):
+        target = COMMANDS.get(name)
+        if target is None:
+            return None
+        module, attr = target.split(":")
+        return getattr(importlib.import_module(module), attr)
+
+
+@click.group(cls=_LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="granmix")
+def cli():
+    """granmix: granular temperatures of inelastic hard-sphere mixtures."""
+
+
+def main(argv=None):
+    """Console entry point: run the CLI, turning parameter errors into exit 2."""
+    try:
+        cli.main(args=argv, prog_name="granmix", standalone_mode=False)
+    except click.exceptions.Abort:
+        click.echo("Aborted.", err=True)
+        sys.exit(130)
+    except click.ClickException as exc:
+        exc.show()
+        sys.exit(exc.exit_code)
+    except ParameterError as exc:
+        click.echo(f"Error: {exc}", err=True)
+        sys.exit(2)
+    except click.exceptions.Exit as exc:
+        sys.exit(exc.exit_code)
+    sys.exit(0)

@@ -1,0 +1,149 @@
+"""Options shared by the commands that take a mixture and a heating.
+
+``species_options`` adds --dim, --mass, --diameter, --density, --alpha,
+--chi, --packing, --heating, --noise, --temperature, --bath, --tracer;
+``mixture_from_options`` and ``heating_from_options`` turn their values into
+library objects (raising :class:`ParameterError` on bad input).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import click
+
+from granmix.heating import ElasticBath, FreeCooling, Tracer, WhiteNoise
+from granmix.mixture import Mixture, ParameterError
+
+HEATING_CHOICES = ("white-noise", "free-cooling", "elastic-bath", "tracer")
+CHI_CHOICES = ("boltzmann", "bmcsl", "jenkins-mancini")
+
+
+def parse_floats(name: str, text) -> list[float]:
+    """Split '1 3.6' or '1,3.6' into floats; a bad token names the option."""
+    if text is None:
+        return None
+    tokens = text.replace(",", " ").split() if isinstance(text, str) else list(text)
+    values = []
+    for tok in tokens:
+        try:
+            val = float(tok)
+        except ValueError:
+            raise ParameterError(f"{name}: {tok!r} is not a number") from None
+        if not math.isfinite(val):
+            raise ParameterError(f"{name}: {tok!r} is not a finite number")
+        values.append(val)
+    if not values:
+        raise ParameterError(f"{name}: give at least one value")
+    return values
+
+
+def parse_alpha(tokens, n_species: int):
+    """--alpha: one value for all pairs, or pairs '11=0.7 22=0.9 12=0.8'."""
+    if isinstance(tokens, str):
+        tokens = tokens.replace(",", " ").split()
+    tokens = list(tokens)
+    if not tokens:
+        return 1.0
+    if len(tokens) == 1 and "=" not in tokens[0]:
+        return parse_floats("alpha", tokens)[0]
+    pairs = {}
+    for tok in tokens:
+        if "=" not in tok:
+            raise ParameterError(
+                f"alpha: {tok!r}: give one value for all pairs, or pairs like 11=0.7 12=0.8")
+        key, _, val = tok.partition("=")
+        pairs[key.strip()] = parse_floats(f"alpha {key}", [val])[0]
+    return pairs
+
+
+def _multi(name, help_text):
+    return click.option(name, multiple=True, help=help_text, metavar="VALUES")
+
+
+def _collect(values) -> str | None:
+    """click gives a tuple for multiple=True; allow '--mass 1 3.6' via the rest."""
+    return " ".join(values) if values else None
+
+
+def species_options(func):
+    """Decorator: the mixture and heating options of ``granmix ratio`` and ``granmix dsmc``."""
+    opts = [
+        click.option("--dim", type=int, default=3, show_default=True,
+                     help="Space dimension d (>= 1)."),
+        _multi("--mass", "Masses m_i, one per species (default: 1 1)."),
+        _multi("--diameter", "Diameters sigma_i, one per species (default: all 1)."),
+        _multi("--density", "Number densities n_i (with --packing: the composition only)."),
+        _multi("--alpha", "Restitution: one value for all pairs, or pairs 11=0.7 22=0.9 12=0.8."),
+        click.option("--chi", type=click.Choice(CHI_CHOICES), default="boltzmann",
+                     show_default=True, help="Pair correlation at contact chi_ij."),
+        click.option("--packing", type=float, default=None,
+                     help="Packing fraction phi (sets the absolute densities)."),
+        click.option("--heating", type=click.Choice(HEATING_CHOICES), default="white-noise",
+                     show_default=True, help="Heating mechanism."),
+        click.option("--noise", type=float, default=1.0, show_default=True,
+                     help="White-noise strength xi0^2 [velocity^2/time]."),
+        click.option("--temperature", type=float, default=1.0, show_default=True,
+                     help="Bath temperature (elastic-bath, tracer) or mixture temperature "
+                          "at which free-cooling temperatures are reported."),
+        click.option("--bath", type=int, default=2, show_default=True,
+                     help="Bath species (1-based) for --heating elastic-bath."),
+        click.option("--tracer", type=int, default=1, show_default=True,
+                     help="Tracer species (1-based) for --heating tracer."),
+    ]
+    for opt in reversed(opts):
+        func = opt(func)
+    return func
+
+
+def expand_multi(argv_values) -> list[str]:
+    return [tok for v in argv_values for tok in str(v).replace(",", " ").split()]
+
+
+def mixture_from_options(dim, mass, diameter, density, alpha, chi, packing) -> Mixture:
+    """Build the mixture from the raw option values (tuples of strings)."""
+    masses = parse_floats("mass", expand_multi(mass)) if mass else [1.0, 1.0]
+    n = len(masses)
+    diameters = parse_floats("diameter", expand_multi(diameter)) if diameter else [1.0] * n
+    densities = parse_floats("density", expand_multi(density)) if density else [1.0] * n
+    for name, vals in (("diameter", diameters), ("density", densities)):
+        if len(vals) != n:
+            raise ParameterError(f"{name}: expected {n} values (one per species, as --mass), "
+                                 f"got {len(vals)}")
+    restitution = parse_alpha(expand_multi(alpha), n) if alpha else 1.0
+    return Mixture.create(masses, diameters, densities, restitution, dim=dim,
+                          correlation=chi, packing=packing)
+
+
+def heating_from_options(heating, noise, temperature, bath, tracer, n_species):
+    """Build the heating object; species numbers on the command line are 1-based."""
+    if heating == "white-noise":
+        return WhiteNoise(strength=noise)
+    if heating == "free-cooling":
+        return FreeCooling(temperature=temperature)
+    if heating == "elastic-bath":
+        if not 1 <= bath <= n_species:
+            raise ParameterError(f"bath: must be a species number in 1..{n_species}, got {bath}")
+        return ElasticBath(bath=bath - 1, temperature=temperature)
+    if heating == "tracer":
+        if not 1 <= tracer <= n_species:
+            raise ParameterError(
+                f"tracer: must be a species number in 1..{n_species}, got {tracer}")
+        return Tracer(tracer=tracer - 1, temperature=temperature)
+    raise ParameterError(f"heating: unknown mechanism {heating!r}")
+
+
+def dump_json(obj) -> str:
+    """JSON text with non-finite numbers written as null."""
+    return json.dumps(_finite(obj), indent=2)
+
+
+def _finite(obj):
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj

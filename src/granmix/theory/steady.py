@@ -1,0 +1,414 @@
+"""Steady states of the Gaussian energy balance, eq:T1T2, for every heating.
+
+The steady state of species i is FT_i = L_i(T) (:mod:`granmix.theory.balance`),
+with FT_i the energy input of the heating:
+
+* white noise: FT_i = m_i xi0^2 (eq:gamma for two species);
+* free cooling: FT_i = 0 and all cooling rates zeta_i = L_i/T_i equal (the
+  Gaussian thermostat FT_i = zeta T_i gives the same equations);
+* elastic bath: the bath species' temperature is imposed, FT_i = 0 for the
+  others (eq:biben in 3D for two species);
+* tracer: the tracer's density is zero, its FT = 0, every other species is
+  held at the bath temperature;
+* energy input: FT_i given (constants or a function of the temperatures).
+
+Two methods, chosen by name from :data:`METHODS`:
+
+``"bracket"``
+    Two species, fully vectorised: the ratio gamma = T1/T2 is the root of one
+    function of ln(gamma), bracketed by a scan over 1e-13 < gamma < 1e13
+    (which also detects several roots) and refined by Chandrupatla's method
+    (:func:`scipy.optimize.elementwise.find_root`).  Because L_i is
+    homogeneous of degree 3/2 in the temperatures, the absolute temperatures
+    follow in closed form from gamma.
+``"hybrid"``
+    Any number of species, one point at a time: Powell's hybrid method on
+    ln T_i (:func:`scipy.optimize.root`), started from equal temperatures and,
+    where that fails, from the end of a relaxation of the transient equations.
+
+The default, ``method=None``, takes ``"bracket"`` where it applies.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import optimize
+from scipy.optimize import elementwise
+
+from granmix.heating import (ElasticBath, EnergyInput, FreeCooling, GaussianThermostat, Tracer,
+                             WhiteNoise)
+from granmix.mixture import Mixture, ParameterError
+from granmix.theory.balance import (collision_frequency, collisional_loss, energy_loss,
+                                    pair_weight)
+
+__all__ = ["SteadyState", "steady_state", "METHODS", "energy_input"]
+
+#: ln(gamma) range searched by the bracketing method
+LOG_RATIO_RANGE = 30.0
+_SCAN = np.linspace(-LOG_RATIO_RANGE, LOG_RATIO_RANGE, 25) + 0.0123456789
+
+
+@dataclass(frozen=True)
+class SteadyState:
+    """Result of :func:`steady_state`.
+
+    Attributes
+    ----------
+    temperatures : (..., N) species temperatures T_i [energy].  For free
+        cooling, at the mixture temperature of the heating; infinite where no
+        steady state exists (nothing dissipates the injected energy).
+    temperature_ratio : (...) gamma = T1/T2 (first two species).
+    cooling_rates : (..., N) collisional cooling rates zeta_i = L_i/T_i [1/time]
+        at those temperatures (all equal in free cooling: the common zeta).
+    success : (...) bool, whether a unique physical steady state was found.
+    message : str (single point) or array of str, why not where it failed.
+    nfev, nit : function evaluations and iterations (per point for "bracket").
+    method : the method used.
+    """
+
+    temperatures: np.ndarray
+    temperature_ratio: np.ndarray
+    cooling_rates: np.ndarray
+    success: np.ndarray
+    message: np.ndarray
+    nfev: np.ndarray
+    nit: np.ndarray
+    method: str
+    mixture: Mixture = dataclasses.field(repr=False)
+    heating: object = dataclasses.field(repr=False)
+
+    @property
+    def cooling_rate(self):
+        """Energy-weighted mean cooling rate sum_i n_i L_i / sum_i n_i T_i [1/time]:
+        the common zeta of the homogeneous cooling state."""
+        n = self.mixture.density
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return (np.sum(n * self.cooling_rates * self.temperatures, axis=-1)
+                    / np.sum(n * self.temperatures, axis=-1))
+
+    @property
+    def mixture_temperature(self):
+        """T = sum_i n_i T_i / sum_i n_i [energy]."""
+        n = self.mixture.density
+        return np.sum(n * self.temperatures, axis=-1) / np.sum(n, axis=-1)
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (single point)."""
+        return {
+            "temperature_ratio": _plain(self.temperature_ratio),
+            "temperatures": _plain(self.temperatures),
+            "cooling_rates": _plain(self.cooling_rates),
+            "cooling_rate": _plain(self.cooling_rate),
+            "success": _plain(self.success),
+            "message": _plain(self.message),
+            "nfev": _plain(self.nfev),
+            "method": self.method,
+        }
+
+
+def _plain(x):
+    arr = np.asarray(x)
+    return arr.item() if arr.ndim == 0 else arr.tolist()
+
+
+# ---------------------------------------------------------------- helpers
+def energy_input(heating, mixture, temperatures):
+    """FT_i of ``heating`` at ``temperatures`` (zero for unforced species)."""
+    if isinstance(heating, (WhiteNoise, EnergyInput)):
+        return heating.energy_input(mixture, temperatures)
+    return np.zeros(np.shape(temperatures))
+
+
+def _check(mixture: Mixture, heating) -> None:
+    known = (WhiteNoise, FreeCooling, GaussianThermostat, ElasticBath, Tracer, EnergyInput)
+    if not isinstance(heating, known):
+        raise ParameterError(f"heating: unknown mechanism {heating!r}")
+    n = mixture.n_species
+    if n < 2 and isinstance(heating, (ElasticBath, Tracer)):
+        raise ParameterError("heating: a bath or tracer needs at least two species")
+    if isinstance(heating, ElasticBath) and heating.bath >= n:
+        raise ParameterError(f"bath: species index {heating.bath} outside 0..{n - 1}")
+    if isinstance(heating, Tracer) and heating.tracer >= n:
+        raise ParameterError(f"tracer: species index {heating.tracer} outside 0..{n - 1}")
+    if isinstance(heating, EnergyInput) and heating.is_constant and len(heating.power) != n:
+        raise ParameterError(f"power: expected {n} values, got {len(heating.power)}")
+
+
+def _partner_density(mixture, heating):
+    if isinstance(heating, Tracer):
+        n = np.array(mixture.density, copy=True)
+        n[..., heating.tracer] = 0.0
+        return n
+    return mixture.density
+
+
+def steady_state(mixture: Mixture, heating, *, method: str | None = None,
+                 xtol: float = 1e-14) -> SteadyState:
+    """Steady species temperatures of ``mixture`` under ``heating`` (eq:T1T2).
+
+    Parameters
+    ----------
+    mixture : :class:`Mixture`, possibly with batch axes (all broadcast).
+    heating : one of the mechanisms of :mod:`granmix.heating`.
+    method : ``"bracket"`` (two species, vectorised), ``"hybrid"`` (N species)
+        or None (choose).
+    xtol : absolute tolerance on ln(gamma) for ``"bracket"``.
+
+    Returns
+    -------
+    SteadyState
+        Never raises on non-convergence: ``success`` and ``message`` say why.
+    """
+    _check(mixture, heating)
+    if method is None:
+        method = "bracket" if _bracket_applies(mixture, heating) else "hybrid"
+    if method not in METHODS:
+        raise ParameterError(f"method: unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    if method == "bracket" and not _bracket_applies(mixture, heating):
+        raise ParameterError("method: 'bracket' needs two species and a heating that does not "
+                             "depend on the temperatures")
+    return METHODS[method](mixture, heating, xtol=xtol)
+
+
+def _bracket_applies(mixture, heating) -> bool:
+    return mixture.n_species == 2 and not (isinstance(heating, EnergyInput)
+                                           and not heating.is_constant)
+
+
+# ------------------------------------------------------ "bracket" method
+def _binary_equation(heating):
+    """Return (species whose balance is solved, weights kind)."""
+    if isinstance(heating, (WhiteNoise, EnergyInput)):
+        return "forced"
+    if isinstance(heating, (FreeCooling, GaussianThermostat)):
+        return "cooling"
+    return "bath"
+
+
+def _binary_residual(u, m1, m2, w11, w12, w21, w22, a11, a12, a22, f1, f2, kind, solved):
+    """Residual in u = ln(T1/T2) with T2 = 1, elementwise over flat arrays."""
+    gamma = np.exp(u)
+    T = np.stack([gamma, np.ones_like(gamma)], axis=-1)
+    mass = np.stack([m1, m2], axis=-1)
+    weight = np.stack([np.stack([w11, w12], -1), np.stack([w21, w22], -1)], -2)
+    alpha = np.stack([np.stack([a11, a12], -1), np.stack([a12, a22], -1)], -2)
+    loss = energy_loss(mass, T, weight, alpha)
+    # scale out the growth ~ (1 + gamma)^(3/2) so values stay O(1)
+    scale = (1.0 + gamma) ** 1.5
+    if kind == "forced":
+        res = loss[..., 0] * f2 - loss[..., 1] * f1
+    elif kind == "cooling":
+        res = loss[..., 0] - gamma * loss[..., 1]
+        scale = scale * (1.0 + gamma)
+    else:
+        res = loss[..., solved] if solved == 0 else -loss[..., solved]
+    return res / scale
+
+
+def _solve_bracket(mixture: Mixture, heating, *, xtol=1e-14) -> SteadyState:
+    shape = mixture.batch_shape
+    size = int(np.prod(shape))
+    kind = _binary_equation(heating)
+    weight = np.broadcast_to(pair_weight(mixture, _partner_density(mixture, heating)),
+                             shape + (2, 2)).reshape(size, 2, 2)
+    mass = np.broadcast_to(mixture.mass, shape + (2,)).reshape(size, 2)
+    alpha = np.broadcast_to(mixture.restitution, shape + (2, 2)).reshape(size, 2, 2)
+    if kind == "forced":
+        power = np.broadcast_to(heating.energy_input(mixture), shape + (2,)).reshape(size, 2)
+    else:
+        power = np.zeros((size, 2))
+    if isinstance(heating, ElasticBath):
+        solved = 1 - heating.bath
+    elif isinstance(heating, Tracer):
+        solved = heating.tracer
+    else:
+        solved = 0
+    args = (mass[:, 0], mass[:, 1], weight[:, 0, 0], weight[:, 0, 1], weight[:, 1, 0],
+            weight[:, 1, 1], alpha[:, 0, 0], alpha[:, 0, 1], alpha[:, 1, 1],
+            power[:, 0], power[:, 1])
+
+    # scan for sign changes: brackets, and a check that the root is unique
+    scan = _binary_residual(_SCAN[:, None], *args, kind, solved)  # (n_scan, size)
+    sign = np.sign(scan)
+    change = sign[:-1] * sign[1:] < 0
+    zero = sign == 0
+    n_roots = change.sum(axis=0) + zero.sum(axis=0)
+    first = np.argmax(change, axis=0)
+    lo = _SCAN[first]
+    hi = _SCAN[first + 1]
+    exact = zero.any(axis=0)
+    lo = np.where(exact, _SCAN[np.argmax(zero, axis=0)], lo)
+    hi = np.where(exact, lo, hi)
+    ok = n_roots == 1
+    u = np.where(exact, lo, np.nan)
+    nfev = np.full(size, len(_SCAN))
+    nit = np.zeros(size, dtype=int)
+    todo = ok & ~exact
+    if np.any(todo):
+        sub = tuple(a[todo] for a in args)
+        res = elementwise.find_root(
+            lambda x, *a: _binary_residual(x, *a, kind, solved),
+            (lo[todo], hi[todo]), args=sub,
+            tolerances=dict(xatol=xtol, xrtol=4 * np.finfo(float).eps, fatol=0.0, frtol=0.0))
+        u[todo] = res.x
+        nfev[todo] += res.nfev
+        nit[todo] = res.nit
+        ok[todo] &= res.success
+    gamma = np.exp(u)
+    messages = np.full(size, "steady state found", dtype=object)
+    messages[n_roots == 0] = ("no steady state: the balance has no root for "
+                              f"{np.exp(-LOG_RATIO_RANGE):.0e} < T1/T2 < {np.exp(LOG_RATIO_RANGE):.0e}")
+    messages[n_roots > 1] = "several steady states: the balance has more than one root"
+    messages[(n_roots == 1) & ~ok] = "root refinement did not converge"
+
+    T = np.stack([gamma, np.ones_like(gamma)], axis=-1)  # T2 = 1 for now
+    if kind == "forced":
+        loss = energy_loss(mass, T, weight, alpha)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # L is homogeneous of degree 3/2: T2 = (FT_2 / L_2(gamma, 1))^(2/3), or via species 1
+            ref = np.where(power[:, 1] > 0, 1, 0)
+            rows = np.arange(size)
+            scale = (power[rows, ref] / loss[rows, ref]) ** (2.0 / 3.0)
+        # with every populated pair elastic nothing dissipates: no steady state
+        inelastic = np.any((1.0 - alpha**2) * weight > 0, axis=(-1, -2))
+        dissipates = np.isfinite(scale) & (scale > 0) & inelastic
+        scale = np.where(dissipates, scale, np.inf)
+        messages[ok & ~dissipates] = ("no steady state: nothing dissipates the injected energy "
+                                      "(temperatures grow without bound)")
+        ok &= dissipates
+    elif kind == "cooling":
+        x = np.broadcast_to(mixture.number_fraction, shape + (2,)).reshape(size, 2)
+        scale = heating.temperature / (x[:, 0] * gamma + x[:, 1])
+    else:
+        bath = heating.bath if isinstance(heating, ElasticBath) else 1 - heating.tracer
+        scale = heating.temperature / T[:, bath]
+    T = T * scale[:, None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        zeta = collisional_loss(_flat_mixture(mixture, shape, size), T,
+                                density=_flat_density(mixture, heating, shape, size)) / T
+    return _result(mixture, heating, "bracket", shape, T.reshape(shape + (2,)),
+                   zeta.reshape(shape + (2,)), ok.reshape(shape), messages.reshape(shape),
+                   nfev.reshape(shape), nit.reshape(shape))
+
+
+def _flat_mixture(mixture, shape, size):
+    n = mixture.n_species
+
+    def flat(a, extra):
+        return np.broadcast_to(a, shape + a.shape[a.ndim - extra:]).reshape((size,) + a.shape[a.ndim - extra:])
+
+    return Mixture(mass=flat(mixture.mass, 1), diameter=flat(mixture.diameter, 1),
+                   density=flat(mixture.density, 1),
+                   restitution=flat(mixture.restitution, 2), dim=mixture.dim,
+                   correlation=flat(mixture.pair_correlation, 2).reshape(size, n, n))
+
+
+def _flat_density(mixture, heating, shape, size):
+    n = _partner_density(mixture, heating)
+    return np.broadcast_to(n, shape + n.shape[-1:]).reshape(size, n.shape[-1])
+
+
+def _result(mixture, heating, method, shape, T, zeta, ok, messages, nfev, nit):
+    ratio = T[..., 0] / T[..., 1]
+    if np.any(np.isinf(T[..., 1])):
+        # no steady state, but the ratio of the diverging temperatures is still defined
+        ratio = np.where(np.isinf(T[..., 1]), np.nan, ratio)
+    if shape == ():
+        ok = bool(ok)
+        messages = str(messages)
+        ratio = float(ratio)
+        nfev, nit = int(nfev), int(nit)
+    return SteadyState(temperatures=T, temperature_ratio=ratio, cooling_rates=zeta, success=ok,
+                       message=messages, nfev=nfev, nit=nit, method=method, mixture=mixture,
+                       heating=heating)
+
+
+# ------------------------------------------------------- "hybrid" method
+def _solve_hybrid(mixture: Mixture, heating, *, xtol=1e-14) -> SteadyState:
+    shape = mixture.batch_shape
+    n = mixture.n_species
+    T = np.empty(shape + (n,))
+    zeta = np.empty(shape + (n,))
+    ok = np.empty(shape, dtype=bool)
+    messages = np.empty(shape, dtype=object)
+    nfev = np.zeros(shape, dtype=int)
+    nit = np.zeros(shape, dtype=int)
+    for index in np.ndindex(*shape):
+        point = mixture.point(index) if shape else mixture
+        t, z, s, msg, nf = _hybrid_point(point, heating, xtol)
+        T[index], zeta[index], ok[index], messages[index], nfev[index] = t, z, s, msg, nf
+    return _result(mixture, heating, "hybrid", shape, T, zeta, ok, messages, nfev, nit)
+
+
+def _hybrid_point(mixture, heating, xtol):
+    """One point, N species: returns (T, zeta, success, message, nfev)."""
+    from granmix.theory.transient import relax
+
+    n = mixture.n_species
+    partner = _partner_density(mixture, heating)
+    x = mixture.number_fraction
+    held = _held_species(heating, n)
+    free = np.array([i for i in range(n) if i not in held])
+
+    def full(u):
+        T = np.empty(n)
+        T[held] = heating.temperature if held else 0.0
+        T[free] = np.exp(u)
+        return T
+
+    def residual(u):
+        T = full(u)
+        loss = collisional_loss(mixture, T, density=partner)
+        scale = T * collision_frequency(mixture, T)
+        if isinstance(heating, (FreeCooling, GaussianThermostat)):
+            zeta = loss / T
+            mean = np.sum(x * loss) / np.sum(x * T)
+            res = (zeta - mean) * T / scale
+            res[-1] = np.log(np.sum(x * T) / heating.temperature)
+            return res
+        source = energy_input(heating, mixture, T)
+        return ((source - loss) / scale)[free]
+
+    # initial guess: equal temperatures at the scale where injection balances loss
+    if isinstance(heating, (WhiteNoise, EnergyInput)):
+        ones = np.ones(n)
+        total_loss = np.sum(collisional_loss(mixture, ones))
+        total_input = np.sum(energy_input(heating, mixture, ones))
+        if not total_loss > 0:
+            return (np.full(n, np.inf), np.full(n, np.nan), False,
+                    "no steady state: nothing dissipates the injected energy "
+                    "(temperatures grow without bound)", 1)
+        guess = np.full(n, np.log(total_input / total_loss) * (2.0 / 3.0))
+    else:
+        guess = np.full(len(free), np.log(heating.temperature))
+    nfev = 0
+    sol = optimize.root(residual, guess, method="hybr", options={"xtol": 1e-13})
+    nfev += sol.nfev
+    good = sol.success and np.all(np.abs(residual(sol.x)) < 1e-10)
+    if not good:
+        # relax the transient equations towards the stable state, then polish
+        traj = relax(mixture, heating, initial_temperatures=full(guess), duration=None)
+        nfev += int(traj.nfev)
+        start = np.log(traj.temperatures[-1][free])
+        if np.all(np.isfinite(start)):
+            sol = optimize.root(residual, start, method="hybr", options={"xtol": 1e-13})
+            nfev += sol.nfev
+            good = sol.success and np.all(np.abs(residual(sol.x)) < 1e-10)
+    T = full(sol.x)
+    zeta = collisional_loss(mixture, T, density=partner) / T
+    message = "steady state found" if good else f"no converged steady state: {sol.message}"
+    return T, zeta, bool(good), message, nfev
+
+
+def _held_species(heating, n):
+    if isinstance(heating, ElasticBath):
+        return [heating.bath]
+    if isinstance(heating, Tracer):
+        return [i for i in range(n) if i != heating.tracer]
+    return []
+
+
+METHODS = {"bracket": _solve_bracket, "hybrid": _solve_hybrid}
