@@ -285,13 +285,14 @@ def _solve_bracket(mixture: Mixture, heating, *, xtol=1e-14) -> SteadyState:
     else:
         bath = heating.bath if isinstance(heating, ElasticBath) else 1 - heating.tracer
         scale = heating.temperature / T[:, bath]
-    T = T * scale[:, None]
+    with np.errstate(invalid="ignore"):
+        T = T * scale[:, None]
     with np.errstate(invalid="ignore", divide="ignore"):
         zeta = collisional_loss(_flat_mixture(mixture, shape, size), T,
                                 density=_flat_density(mixture, heating, shape, size)) / T
     return _result(mixture, heating, "bracket", shape, T.reshape(shape + (2,)),
                    zeta.reshape(shape + (2,)), ok.reshape(shape), messages.reshape(shape),
-                   nfev.reshape(shape), nit.reshape(shape))
+                   nfev.reshape(shape), nit.reshape(shape), ratio=gamma.reshape(shape))
 
 
 def _flat_mixture(mixture, shape, size):
@@ -311,11 +312,10 @@ def _flat_density(mixture, heating, shape, size):
     return np.broadcast_to(n, shape + n.shape[-1:]).reshape(size, n.shape[-1])
 
 
-def _result(mixture, heating, method, shape, T, zeta, ok, messages, nfev, nit):
-    ratio = T[..., 0] / T[..., 1]
-    if np.any(np.isinf(T[..., 1])):
-        # no steady state, but the ratio of the diverging temperatures is still defined
-        ratio = np.where(np.isinf(T[..., 1]), np.nan, ratio)
+def _result(mixture, heating, method, shape, T, zeta, ok, messages, nfev, nit, ratio=None):
+    if ratio is None:
+        with np.errstate(invalid="ignore"):
+            ratio = T[..., 0] / T[..., 1]
     if shape == ():
         ok = bool(ok)
         messages = str(messages)
