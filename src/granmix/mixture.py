@@ -198,7 +198,9 @@ class Mixture:
                     f"chi: unknown model {model!r}; choose one of {', '.join(_correlation.MODELS)}")
             if model != "boltzmann" and np.any(phi >= limit):
                 raise ParameterError(
-                    f"packing: {_show(phi)} is at or past close packing {limit:.4f} in {self.dim}D")
+                    f"packing: {_show(phi)} is at or past close packing {limit:.4f} in "
+                    f"{self.dim}D (the densities and diameters set it unless a packing "
+                    f"fraction is given)")
             chi = _correlation.MODELS[model](self)
         else:
             chi = np.asarray(model, dtype=float)
@@ -280,6 +282,8 @@ class Mixture:
 
 def _show(arr) -> str:
     arr = np.asarray(arr)
+    if arr.size == 1:
+        return f"{arr.item():.6g}"
     if arr.size <= 6:
         return np.array2string(arr.ravel(), precision=6, separator=", ")
     return f"array of shape {arr.shape} (min {arr.min():.6g}, max {arr.max():.6g})"

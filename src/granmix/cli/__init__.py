@@ -73,8 +73,12 @@ def main(argv=None):
     except click.exceptions.Abort:
         click.echo("Aborted.", err=True)
         sys.exit(130)
+    except click.UsageError as exc:
+        # one line, naming the option; the usage text is a --help away
+        click.echo(f"Error: {exc.format_message()} (see 'granmix --help')", err=True)
+        sys.exit(2)
     except click.ClickException as exc:
-        exc.show()
+        click.echo(f"Error: {exc.format_message()}", err=True)
         sys.exit(exc.exit_code)
     except ParameterError as exc:
         click.echo(f"Error: {exc}", err=True)
