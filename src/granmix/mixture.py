@@ -138,8 +138,8 @@ class Mixture:
         alpha = restitution_matrix(restitution, n)
         if packing is not None:
             packing = np.asarray(packing, dtype=float)
-            if np.any(~np.isfinite(packing)) or np.any(packing < 0):
-                raise ParameterError(f"packing: must be >= 0, got {packing}")
+            if np.any(~np.isfinite(packing)) or np.any(packing <= 0):
+                raise ParameterError(f"packing: must be a finite number > 0, got {_show(packing)}")
             if np.any(density < 0) or np.any(np.sum(density, axis=-1) <= 0):
                 raise ParameterError("density: number fractions must be >= 0 with a positive sum")
             unit = np.sum(density * sphere_volume(dim) * diameter**dim, axis=-1)

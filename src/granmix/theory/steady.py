@@ -60,7 +60,7 @@ class SteadyState:
     temperatures : (..., N) species temperatures T_i [energy].  For free
         cooling, at the mixture temperature of the heating; infinite where no
         steady state exists (nothing dissipates the injected energy).
-    temperature_ratio : (...) gamma = T1/T2 (first two species).
+    temperature_ratio : (...) gamma = T1/T2 (first two species; 1 for a single species).
     cooling_rates : (..., N) collisional cooling rates zeta_i = L_i/T_i [1/time]
         at those temperatures (all equal in free cooling: the common zeta).
     success : (...) bool, whether a unique physical steady state was found.
@@ -315,7 +315,8 @@ def _flat_density(mixture, heating, shape, size):
 def _result(mixture, heating, method, shape, T, zeta, ok, messages, nfev, nit, ratio=None):
     if ratio is None:
         with np.errstate(invalid="ignore"):
-            ratio = T[..., 0] / T[..., 1]
+            # one species: gamma = 1 by definition
+            ratio = T[..., 0] / T[..., 1] if T.shape[-1] > 1 else np.ones(shape)
     if shape == ():
         ok = bool(ok)
         messages = str(messages)
