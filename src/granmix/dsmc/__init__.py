@@ -1,0 +1,16 @@
+"""DSMC (Bird's Direct Simulation Monte Carlo) of the homogeneous non-linear
+(Enskog-)Boltzmann equation of an inelastic hard-sphere mixture.
+
+>>> from granmix import Mixture, WhiteNoise
+>>> from granmix.dsmc import simulate
+>>> res = simulate(Mixture.binary(2.0, restitution=0.9), WhiteNoise(), particles=20000)
+>>> res.temperature_ratio, res.temperature_ratio_err  # doctest: +SKIP
+
+The second, independent route to the numbers of :mod:`granmix.theory`; see
+docs/dsmc.md for the algorithm and its measured performance.
+"""
+
+from granmix.dsmc.engine import Replica
+from granmix.dsmc.run import DEFAULT_BURN_IN, DEFAULT_STEP, DSMCResult, simulate
+
+__all__ = ["simulate", "DSMCResult", "Replica", "DEFAULT_BURN_IN", "DEFAULT_STEP"]

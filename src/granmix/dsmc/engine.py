@@ -1,0 +1,362 @@
+"""DSMC of the homogeneous (Enskog-)Boltzmann equation of an inelastic mixture.
+
+One replica is a :class:`Replica`: static set-up arrays (species layout,
+pair-type constants) and the dynamic state (velocities, RNG state, clock,
+counters, records), everything a checkpoint needs.  :func:`simulate` (in
+:mod:`granmix.dsmc.run`) drives one or more replicas and combines them.
+
+Algorithm (details and measured effects in docs/dsmc.md):
+
+* no cells; species-sorted velocity rows, no per-particle label;
+* candidate pairs per pair type (i, j) against the exact majorant
+  g_max_ij = max|v_i| + max|v_j| (velocities about the centre of mass), which
+  bounds every |g| of the pair type: the maxima are recomputed exactly at each
+  sweep and raised when a collision produces a faster particle, so no
+  candidate can exceed its majorant (no majorant-overflow bias);
+* acceptance |g|/g_max; sigma drawn directly from the (sigma.g)-weighted
+  hemisphere distribution;
+* time advanced by 1/R per candidate, R the total majorant rate;
+* the run is cut into steps of ``step`` collisions per particle (from the
+  Gaussian collision frequency at the current temperatures); after each
+  step a sweep applies the heating (white noise: one Gaussian kick of
+  variance xi0^2 dt per component, symmetric splitting; free cooling:
+  rescaling to the target mixture temperature; elastic bath: the bath
+  species redrawn from its Maxwellian), removes the centre-of-mass
+  velocity, recomputes the majorants and records the temperatures.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from granmix.dsmc import kernels as K
+from granmix.heating import ElasticBath, FreeCooling, WhiteNoise
+from granmix.mixture import Mixture, ParameterError
+
+__all__ = ["Replica", "FORMAT", "FORMAT_VERSION", "heating_mode", "split_particles",
+           "pair_constants"]
+
+FORMAT = "granmix-dsmc-checkpoint"
+FORMAT_VERSION = 1
+#: histogram of c = v_x/v0 on [-HIST_WIDTH, HIST_WIDTH]
+HIST_WIDTH = 4.0
+HIST_BINS = 80
+
+
+def heating_mode(heating, n_species: int) -> tuple[int, int]:
+    """(kernel mode, bath species or -1); ParameterError('heating: ...') otherwise."""
+    if heating is None:
+        return K.MODE_NONE, -1
+    if isinstance(heating, WhiteNoise):
+        return K.MODE_WHITE_NOISE, -1
+    if isinstance(heating, FreeCooling):
+        return K.MODE_FREE_COOLING, -1
+    if isinstance(heating, ElasticBath):
+        if not 0 <= heating.bath < n_species:
+            raise ParameterError(
+                f"bath: species index {heating.bath} is outside 0..{n_species - 1}")
+        if n_species < 2:
+            raise ParameterError("heating: an elastic bath needs at least two species")
+        return K.MODE_BATH, int(heating.bath)
+    name = getattr(heating, "name", type(heating).__name__)
+    raise ParameterError(
+        f"heating: DSMC supports white-noise, free-cooling, elastic-bath or None, not {name!r}")
+
+
+def split_particles(fractions: np.ndarray, particles: int) -> np.ndarray:
+    """Particles per species by largest remainders (sum = particles)."""
+    raw = np.asarray(fractions, dtype=float) * particles
+    counts = np.floor(raw).astype(np.int64)
+    rest = particles - int(counts.sum())
+    order = np.argsort(-(raw - counts), kind="stable")
+    counts[order[:rest]] += 1
+    return counts
+
+
+def pair_constants(mixture: Mixture, counts: np.ndarray, bath: int):
+    """Pair types and their constants.
+
+    Returns (pi, pj, pc, ap, aq, volume): pair type k collides species pi[k]
+    with pj[k]; its candidate rate per unit majorant speed is pc[k] =
+    (number of pairs) * chi sigma^(d-1) beta_1 / V (same-species pairs are
+    N_i (N_i - 1)/2, each at N_i/(N_i - 1) times the rate so that one
+    particle meets its own species at the Boltzmann rate n_i); the velocity
+    changes are v_p -= ap delta, v_q += aq delta with delta = (sigma.g) sigma,
+    ap = mu_ji (1 + alpha), aq = mu_ij (1 + alpha) (0 for a bath partner).
+    """
+    d = mixture.dim
+    beta1 = math.pi ** ((d - 1) / 2) / math.gamma((d + 1) / 2)
+    n_tot = float(np.sum(mixture.density))
+    volume = float(counts.sum()) / n_tot
+    chi = mixture.pair_correlation
+    sig = mixture.pair_diameter
+    alpha = mixture.restitution
+    m = mixture.mass
+    pi, pj, pc, ap, aq = [], [], [], [], []
+    ns = mixture.n_species
+    for i in range(ns):
+        for j in range(i, ns):
+            if i == bath and j == bath:
+                continue
+            if i == j:
+                if counts[i] < 2:
+                    continue
+                npairs = counts[i] * (counts[i] - 1) / 2.0
+                corr = counts[i] / (counts[i] - 1.0)
+            else:
+                if counts[i] < 1 or counts[j] < 1:
+                    continue
+                npairs = float(counts[i]) * counts[j]
+                corr = 1.0
+            a, b = i, j
+            if a == bath:
+                a, b = b, a
+            c = npairs * corr * chi[i, j] * sig[i, j] ** (d - 1) * beta1 / volume
+            pi.append(a)
+            pj.append(b)
+            pc.append(c)
+            ap.append(m[b] / (m[a] + m[b]) * (1.0 + alpha[a, b]))
+            aq.append(0.0 if b == bath else m[a] / (m[a] + m[b]) * (1.0 + alpha[a, b]))
+    return (np.array(pi, dtype=np.int64), np.array(pj, dtype=np.int64), np.array(pc),
+            np.array(ap), np.array(aq), volume)
+
+
+def _digest(arrays: dict) -> str:
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(name.encode())
+        h.update(str(a.dtype).encode())
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+@dataclass
+class Config:
+    """Everything that defines one replica's run (hashed into checkpoints)."""
+
+    mixture: Mixture
+    heating: object
+    particles: int
+    collisions: float
+    burn_in: float
+    step: float
+    samples: float
+    seed: int
+    replica: int
+    initial_temperatures: tuple | None = None
+
+    def describe(self) -> dict:
+        h = self.heating
+        hd = None if h is None else {"name": h.name, **{k: getattr(h, k) for k in
+                                                       h.__dataclass_fields__}}
+        return {"mixture": self.mixture.to_dict(), "heating": hd, "particles": self.particles,
+                "collisions": self.collisions, "burn_in": self.burn_in, "step": self.step,
+                "samples": self.samples, "seed": self.seed, "replica": self.replica,
+                "initial_temperatures": self.initial_temperatures,
+                "engine": FORMAT_VERSION}
+
+    def digest(self) -> str:
+        text = json.dumps(self.describe(), sort_keys=True, default=float)
+        return hashlib.sha256(text.encode()).hexdigest()
+
+
+class Replica:
+    """One independent DSMC system: set-up and full dynamic state."""
+
+    #: names of the dynamic arrays saved in a checkpoint
+    STATE = ("v", "rng", "vmax2", "temps", "clock", "counts", "tally", "hist",
+             "rec_t", "rec_T", "rec_q", "rec_lns", "counts_burn", "progress", "wall")
+
+    def __init__(self, config: Config):
+        self.config = cfg = config
+        mix = cfg.mixture
+        if mix.batch_shape != ():
+            raise ParameterError("mixture: DSMC needs a single parameter point (no batch axes)")
+        if mix.dim < 2:
+            raise ParameterError(f"dim: DSMC needs d >= 2, got {mix.dim}")
+        self.mode, self.bath = heating_mode(cfg.heating, mix.n_species)
+        ns = mix.n_species
+        self.counts_per_species = counts = split_particles(mix.number_fraction, cfg.particles)
+        if np.any(counts[mix.density > 0] < 2):
+            raise ParameterError(
+                f"particles: {cfg.particles} particles leave fewer than 2 in some species "
+                f"(per species: {counts.tolist()}); use more particles")
+        self.start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        self.mass = np.asarray(mix.mass, dtype=float)
+        (self.pi, self.pj, self.pc, self.ap, self.aq,
+         self.volume) = pair_constants(mix, counts, self.bath)
+        if self.pi.size == 0:
+            raise ParameterError("particles: no pair of particles can collide")
+        d = mix.dim
+        n_eff = counts / self.volume
+        weight = (mix.pair_correlation * mix.pair_diameter ** (d - 1) * n_eff[None, :]
+                  * math.pi ** ((d - 1) / 2) / math.gamma(d / 2))
+        if self.bath >= 0:
+            weight = weight.copy()
+            weight[self.bath, self.bath] = 0.0
+        self.nu_w = np.ascontiguousarray(weight)
+        xi2 = cfg.heating.strength if self.mode == K.MODE_WHITE_NOISE else 0.0
+        t_target = cfg.heating.temperature if self.mode == K.MODE_FREE_COOLING else 1.0
+        t_bath = cfg.heating.temperature if self.mode == K.MODE_BATH else 1.0
+        self.fpar = np.array([cfg.step, xi2, t_target, t_bath, HIST_WIDTH])
+        self.n_burn = int(math.ceil(cfg.burn_in / cfg.step - 1e-9))
+        self.n_prod = max(1, int(math.ceil(cfg.collisions / cfg.step - 1e-9)))
+        self.n_steps = self.n_burn + self.n_prod
+        self.record_every = max(1, int(round(cfg.samples / cfg.step)))
+        hist_every = max(1, int(round(10 * self.record_every)))
+        self.ipar = np.array([self.mode, self.bath, hist_every, self.n_burn], dtype=np.int64)
+        self.digest = cfg.digest()
+        self._fresh_state()
+
+    # ---------------------------------------------------------- state
+    def initial_temperatures(self) -> np.ndarray:
+        cfg = self.config
+        ns = cfg.mixture.n_species
+        if cfg.initial_temperatures is not None:
+            t0 = np.asarray(cfg.initial_temperatures, dtype=float)
+            if t0.shape != (ns,) or np.any(~np.isfinite(t0)) or np.any(t0 <= 0):
+                raise ParameterError(
+                    f"initial_temperatures: give {ns} finite values > 0, got {t0.tolist()}")
+        elif cfg.heating is None:
+            t0 = np.ones(ns)
+        else:
+            t0 = np.ones(ns)
+            try:
+                from granmix.theory import steady_state
+                res = steady_state(cfg.mixture, cfg.heating)
+                tt = np.asarray(res.temperatures, dtype=float)
+                if bool(np.all(res.success)) and tt.shape == (ns,) and np.all(np.isfinite(tt)) \
+                        and np.all(tt > 0):
+                    t0 = tt
+            except (ImportError, ValueError, ArithmeticError):
+                pass
+        if self.mode == K.MODE_BATH:
+            t0 = t0.copy()
+            t0[self.bath] = cfg.heating.temperature
+        return t0
+
+    def _fresh_state(self):
+        cfg = self.config
+        ns = cfg.mixture.n_species
+        d = cfg.mixture.dim
+        n = int(self.start[-1])
+        seq = np.random.SeedSequence(cfg.seed, spawn_key=(cfg.replica,))
+        self.rng = K.seed_state(seq.generate_state(4, np.uint64))
+        t0 = self.initial_temperatures()
+        v = K.normals(self.rng, n * d, K.ZIG_X, K.ZIG_R).reshape(n, d)
+        for s in range(ns):
+            v[self.start[s]:self.start[s + 1]] *= math.sqrt(t0[s] / self.mass[s])
+        if self.mode != K.MODE_BATH:
+            w = np.repeat(self.mass, self.counts_per_species)
+            v -= (w[:, None] * v).sum(axis=0) / w.sum()
+        self.v = np.ascontiguousarray(v)
+        self.vmax2 = np.zeros(ns)
+        self.temps = np.zeros(ns)
+        for s in range(ns):
+            blk = self.v[self.start[s]:self.start[s + 1]]
+            w2 = np.einsum("ij,ij->i", blk, blk)
+            self.vmax2[s] = w2.max()
+            self.temps[s] = self.mass[s] * w2.sum() / (d * blk.shape[0])
+        self.clock = np.zeros(2)
+        self.counts = np.zeros((ns, ns), dtype=np.int64)
+        self.tally = np.zeros(2, dtype=np.int64)
+        self.hist = np.zeros((ns, HIST_BINS))
+        self.rec_t = np.zeros(self.n_steps)
+        self.rec_T = np.zeros((self.n_steps, ns))
+        self.rec_q = np.zeros((self.n_steps, ns))
+        self.rec_lns = np.zeros(self.n_steps)
+        self.counts_burn = np.zeros((ns, ns), dtype=np.int64)
+        self.progress = np.zeros(1, dtype=np.int64)  # steps done
+        self.wall = np.zeros(1)  # wall seconds spent (not part of the physics)
+
+    @property
+    def steps_done(self) -> int:
+        return int(self.progress[0])
+
+    @property
+    def done(self) -> bool:
+        return self.steps_done >= self.n_steps
+
+    def advance(self, n_steps: int) -> int:
+        """Run up to ``n_steps`` more steps; returns how many ran."""
+        k0 = self.steps_done
+        n_steps = min(n_steps, self.n_steps - k0)
+        if n_steps <= 0:
+            return 0
+        if k0 < self.n_burn < k0 + n_steps:
+            n_steps = self.n_burn - k0  # stop at the end of the burn-in
+        sl = slice(k0, k0 + n_steps)
+        rec_t = np.empty(n_steps)
+        rec_T = np.empty((n_steps, self.rec_T.shape[1]))
+        rec_q = np.empty_like(rec_T)
+        rec_lns = np.empty(n_steps)
+        K.run_steps(self.v, self.start, self.mass, self.rng, self.vmax2, self.temps, self.clock,
+                    self.counts, self.tally, self.hist, self.pi, self.pj, self.pc, self.ap,
+                    self.aq, self.nu_w, self.fpar, self.ipar, K.ZIG_X, K.ZIG_R,
+                    n_steps, k0, rec_t, rec_T, rec_q, rec_lns)
+        self.rec_t[sl] = rec_t
+        self.rec_T[sl] = rec_T
+        self.rec_q[sl] = rec_q
+        self.rec_lns[sl] = rec_lns
+        self.progress[0] = k0 + n_steps
+        if self.steps_done == self.n_burn:
+            self.counts_burn[:] = self.counts
+        return n_steps
+
+    @property
+    def accepted(self) -> int:
+        return int(self.counts.sum())
+
+    # ----------------------------------------------------- checkpoint
+    def state_arrays(self) -> dict:
+        return {name: getattr(self, name) for name in self.STATE}
+
+    def to_bytes(self) -> bytes:
+        arrays = self.state_arrays()
+        physics = {k: a for k, a in arrays.items() if k != "wall"}
+        header = {"format": FORMAT, "version": FORMAT_VERSION, "params": self.digest,
+                  "checksum": _digest(arrays), "physics": _digest(physics)}
+        buf = io.BytesIO()
+        np.savez(buf, header=np.array(json.dumps(header)), **arrays)
+        return buf.getvalue()
+
+    def load_bytes(self, data: bytes, where: str = "checkpoint"):
+        """Replace the state by a checkpoint's; ParameterError('checkpoint: ...') if it
+        is corrupt, truncated, of another format or of another run."""
+        try:
+            with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+                header = json.loads(str(npz["header"][()]))
+                arrays = {name: npz[name] for name in self.STATE}
+        except Exception as exc:  # noqa: BLE001 - any read failure means a bad file
+            raise ParameterError(
+                f"checkpoint: {where} is corrupt or truncated ({type(exc).__name__}: {exc}); "
+                "left untouched") from None
+        if not isinstance(header, dict) or header.get("format") != FORMAT:
+            raise ParameterError(f"checkpoint: {where} is not a granmix DSMC checkpoint")
+        if header.get("version") != FORMAT_VERSION:
+            raise ParameterError(
+                f"checkpoint: {where} has format version {header.get('version')!r}, "
+                f"this granmix reads version {FORMAT_VERSION}")
+        if header.get("params") != self.digest:
+            raise ParameterError(
+                f"checkpoint: {where} was written by a run with other parameters "
+                "(mixture, heating, particles, collisions, burn-in, step, samples, seed or "
+                "replica differ); left untouched")
+        if header.get("checksum") != _digest(arrays):
+            raise ParameterError(f"checkpoint: {where} fails its checksum (corrupt); "
+                                 "left untouched")
+        for name, arr in arrays.items():
+            cur = getattr(self, name)
+            if arr.shape != cur.shape or arr.dtype != cur.dtype:
+                raise ParameterError(f"checkpoint: {where}: array {name!r} has shape "
+                                     f"{arr.shape}, expected {cur.shape}; left untouched")
+        for name, arr in arrays.items():
+            setattr(self, name, np.ascontiguousarray(arr.copy()))

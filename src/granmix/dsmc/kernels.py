@@ -1,0 +1,483 @@
+"""Numba kernels of the DSMC engine (compiled code cached on disk).
+
+Everything random comes from one xoshiro256** generator whose 256-bit state
+lives in a ``uint64[4]`` array owned by the simulation state: the kernels load
+it into registers, advance it, and store it back, so that a run is a pure
+function of its state arrays (the basis of bit-for-bit checkpoint/resume).
+
+Layout: velocities ``v[(N, d)]`` sorted by species, species ``s`` occupying
+rows ``start[s]:start[s+1]``; no per-particle species label.
+
+Modes (``iparams[0]``): 0 no heating, 1 white noise, 2 free cooling with
+rescaling to a fixed mixture temperature, 3 elastic bath.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["seed_state", "ZIG_X", "ZIG_R", "normals", "uniforms", "run_steps",
+           "collide_once", "sample_normal_direction", "MODE_NONE", "MODE_WHITE_NOISE",
+           "MODE_FREE_COOLING", "MODE_BATH"]
+
+MODE_NONE, MODE_WHITE_NOISE, MODE_FREE_COOLING, MODE_BATH = 0, 1, 2, 3
+
+_U1 = np.uint64(1)
+_U7 = np.uint64(7)
+_U9 = np.uint64(9)
+_U5 = np.uint64(5)
+_U11 = np.uint64(11)
+_U17 = np.uint64(17)
+_U45 = np.uint64(45)
+_U57 = np.uint64(57)
+_U19 = np.uint64(19)
+_U127 = np.uint64(127)
+_TO_UNIT = 1.0 / 9007199254740992.0  # 2^-53
+
+
+# ----------------------------------------------------------------- RNG
+@njit(cache=True, inline="always")
+def _next(s0, s1, s2, s3):
+    """xoshiro256**: returns (output, new state)."""
+    x = s1 * _U5
+    r = ((x << _U7) | (x >> _U57)) * _U9
+    t = s1 << _U17
+    s2 ^= s0
+    s3 ^= s1
+    s1 ^= s2
+    s0 ^= s3
+    s2 ^= t
+    s3 = (s3 << _U45) | (s3 >> _U19)
+    return r, s0, s1, s2, s3
+
+
+@njit(cache=True, inline="always")
+def _unit(r):
+    """Uniform double in [0, 1) from the top 53 bits."""
+    return float(r >> _U11) * _TO_UNIT
+
+
+def seed_state(seed_words) -> np.ndarray:
+    """RNG state from 4 nonzero 64-bit words (e.g. SeedSequence.generate_state(4, uint64))."""
+    st = np.asarray(seed_words, dtype=np.uint64).copy()
+    if st.shape != (4,) or not np.any(st):
+        raise ValueError("rng state needs 4 words, not all zero")
+    return st
+
+
+def _zig_tables(n=128, r=3.442619855899, v=9.91256303526217e-3):
+    x = np.zeros(n + 1)
+    f = math.exp(-0.5 * r * r)
+    x[0] = v / f
+    x[1] = r
+    for i in range(2, n):
+        x[i] = math.sqrt(-2.0 * math.log(v / x[i - 1] + f))
+        f = math.exp(-0.5 * x[i] * x[i])
+    x[n] = 0.0
+    ratio = x[1:] / x[:-1]
+    return x, ratio
+
+
+#: ziggurat tables (128 layers) for standard normal variates
+ZIG_X, ZIG_R = _zig_tables()
+_ZIG_RIGHT = 3.442619855899
+
+
+@njit(cache=True)
+def _normal(s0, s1, s2, s3, zx, zr):
+    """Standard normal by the ziggurat method (Marsaglia-Tsang layers, Doornik's form)."""
+    while True:
+        r, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+        u = 2.0 * _unit(r) - 1.0
+        i = int(r & _U127)
+        if abs(u) < zr[i]:
+            return u * zx[i], s0, s1, s2, s3
+        if i == 0:
+            # tail beyond x_1 = R (Marsaglia's exponential method)
+            while True:
+                r, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                a = math.log(1.0 - _unit(r)) / _ZIG_RIGHT
+                r, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                b = math.log(1.0 - _unit(r))
+                if -2.0 * b >= a * a:
+                    break
+            if u < 0.0:
+                return a - _ZIG_RIGHT, s0, s1, s2, s3
+            return _ZIG_RIGHT - a, s0, s1, s2, s3
+        x = u * zx[i]
+        f0 = math.exp(-0.5 * (zx[i] * zx[i] - x * x))
+        f1 = math.exp(-0.5 * (zx[i + 1] * zx[i + 1] - x * x))
+        r, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+        if f1 + _unit(r) * (f0 - f1) < 1.0:
+            return x, s0, s1, s2, s3
+
+
+@njit(cache=True)
+def normals(rng, n, zx, zr):
+    """n standard normals (advances ``rng``); used for tests and initial states."""
+    s0, s1, s2, s3 = rng[0], rng[1], rng[2], rng[3]
+    out = np.empty(n)
+    for k in range(n):
+        z, s0, s1, s2, s3 = _normal(s0, s1, s2, s3, zx, zr)
+        out[k] = z
+    rng[0], rng[1], rng[2], rng[3] = s0, s1, s2, s3
+    return out
+
+
+@njit(cache=True)
+def uniforms(rng, n):
+    """n uniforms in [0, 1) (advances ``rng``)."""
+    s0, s1, s2, s3 = rng[0], rng[1], rng[2], rng[3]
+    out = np.empty(n)
+    for k in range(n):
+        r, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+        out[k] = _unit(r)
+    rng[0], rng[1], rng[2], rng[3] = s0, s1, s2, s3
+    return out
+
+
+# ------------------------------------------------------- collision rule
+@njit(cache=True)
+def _delta(g, g2, dim, buf, s0, s1, s2, s3, zx, zr):
+    """Write (sigma.g) sigma into ``buf`` for sigma drawn with density
+    proportional to (sigma.g) on the hemisphere sigma.g > 0.
+
+    d = 2: sin(theta) is uniform in (-1, 1), so with s = sin(theta),
+      (sigma.g) sigma = (1 - s^2) g + s sqrt(1 - s^2) g_perp.
+    d = 3: the elastic post-collision relative velocity |g| n is isotropic,
+      and (sigma.g) sigma = (g - |g| n)/2 with n uniform on the sphere
+      (Marsaglia's disc method, no trigonometry).
+    d >= 4: u = sigma.ghat has 1 - u^2 ~ U^(2/(d-1)); the transverse part is a
+      projected Gaussian vector.
+    """
+    if dim == 2:
+        r, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+        s = 2.0 * _unit(r) - 1.0
+        c2 = 1.0 - s * s
+        cs = s * math.sqrt(c2)
+        buf[0] = c2 * g[0] - cs * g[1]
+        buf[1] = c2 * g[1] + cs * g[0]
+        return s0, s1, s2, s3
+    if dim == 3:
+        while True:
+            r, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+            a = 2.0 * _unit(r) - 1.0
+            r, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+            b = 2.0 * _unit(r) - 1.0
+            q = a * a + b * b
+            if q < 1.0:
+                break
+        h = 2.0 * math.sqrt(1.0 - q)
+        gn = math.sqrt(g2)
+        buf[0] = 0.5 * (g[0] - gn * a * h)
+        buf[1] = 0.5 * (g[1] - gn * b * h)
+        buf[2] = 0.5 * (g[2] - gn * (1.0 - 2.0 * q))
+        return s0, s1, s2, s3
+    gn = math.sqrt(g2)
+    r, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+    w = (1.0 - _unit(r)) ** (2.0 / (dim - 1))
+    u = math.sqrt(1.0 - w)
+    while True:
+        dot = 0.0
+        for k in range(dim):
+            z, s0, s1, s2, s3 = _normal(s0, s1, s2, s3, zx, zr)
+            buf[k] = z
+            dot += z * g[k]
+        dot /= gn
+        norm2 = 0.0
+        for k in range(dim):
+            buf[k] -= dot * g[k] / gn
+            norm2 += buf[k] * buf[k]
+        if norm2 > 1e-300:
+            break
+    tn = math.sqrt(w / norm2)
+    for k in range(dim):
+        sig = u * g[k] / gn + tn * buf[k]
+        buf[k] = u * gn * sig
+    return s0, s1, s2, s3
+
+
+@njit(cache=True)
+def collide_once(vp, vq, ap, aq, rng, zx, zr):
+    """One collision of two velocities (test helper): returns (vp', vq', delta)
+    with delta = (sigma.g) sigma, vp' = vp - ap delta, vq' = vq + aq delta."""
+    dim = vp.shape[0]
+    g = vp - vq
+    g2 = 0.0
+    for k in range(dim):
+        g2 += g[k] * g[k]
+    buf = np.empty(dim)
+    s0, s1, s2, s3 = rng[0], rng[1], rng[2], rng[3]
+    s0, s1, s2, s3 = _delta(g, g2, dim, buf, s0, s1, s2, s3, zx, zr)
+    rng[0], rng[1], rng[2], rng[3] = s0, s1, s2, s3
+    return vp - ap * buf, vq + aq * buf, buf
+
+
+@njit(cache=True)
+def sample_normal_direction(g, n, rng, zx, zr):
+    """n draws of sigma.ghat for relative velocity g (test helper)."""
+    dim = g.shape[0]
+    g2 = 0.0
+    for k in range(dim):
+        g2 += g[k] * g[k]
+    gn = math.sqrt(g2)
+    buf = np.empty(dim)
+    out = np.empty(n)
+    s0, s1, s2, s3 = rng[0], rng[1], rng[2], rng[3]
+    for m in range(n):
+        s0, s1, s2, s3 = _delta(g, g2, dim, buf, s0, s1, s2, s3, zx, zr)
+        # delta = (sigma.g) sigma  =>  delta.g = (sigma.g)^2
+        dg = 0.0
+        for k in range(dim):
+            dg += buf[k] * g[k]
+        out[m] = math.sqrt(max(dg, 0.0)) / gn
+    rng[0], rng[1], rng[2], rng[3] = s0, s1, s2, s3
+    return out
+
+
+# --------------------------------------------------------- the run loop
+@njit(cache=True)
+def _rates(vmax2, pi, pj, pc, cum):
+    """Cumulative majorant rates of the pair types; returns the total."""
+    tot = 0.0
+    for k in range(pi.shape[0]):
+        tot += pc[k] * (math.sqrt(vmax2[pi[k]]) + math.sqrt(vmax2[pj[k]]))
+        cum[k] = tot
+    return tot
+
+
+@njit(cache=True)
+def _measure(v, start, mass, dim, com, e2, e4, vmax2):
+    """Per-species sum |v - com|^2, sum |v - com|^4 and max |v - com|^2 (exact)."""
+    ns = start.shape[0] - 1
+    for s in range(ns):
+        a2 = 0.0
+        a4 = 0.0
+        mx = 0.0
+        for p in range(start[s], start[s + 1]):
+            w = 0.0
+            for k in range(dim):
+                x = v[p, k] - com[k]
+                w += x * x
+            a2 += w
+            a4 += w * w
+            if w > mx:
+                mx = w
+        e2[s] = a2
+        e4[s] = a4
+        vmax2[s] = mx
+
+
+@njit(cache=True)
+def _centre_of_mass(v, start, mass, dim, com, skip):
+    """Mass-weighted mean velocity of all species but ``skip`` (-1: none)."""
+    ns = start.shape[0] - 1
+    mtot = 0.0
+    for k in range(dim):
+        com[k] = 0.0
+    for s in range(ns):
+        if s == skip:
+            continue
+        for p in range(start[s], start[s + 1]):
+            for k in range(dim):
+                com[k] += mass[s] * v[p, k]
+        mtot += mass[s] * (start[s + 1] - start[s])
+    for k in range(dim):
+        com[k] /= mtot
+
+
+@njit(cache=True)
+def run_steps(v, start, mass, rng, vmax2, temps, clock, counts, tally, hist,
+              pi, pj, pc, ap, aq, nu_w, fpar, ipar, zx, zr,
+              n_steps, step0, rec_t, rec_T, rec_q, rec_lns):
+    """Advance ``n_steps`` steps; each step is a collision phase of duration
+    dt = step / nu(T) followed by a sweep (thermostat, exact majorant, measurement).
+
+    fpar = [step (collisions per particle), xi0^2, target mixture T,
+            bath T, histogram half-width (in units of v0)]
+    ipar = [mode, bath species (-1 none), hist_every, hist_from (global step)]
+    clock = [t (candidate clock), t_sweep (time of the last sweep)]
+    tally = [candidates, steps done]
+    Records (per step r): rec_t[r] time, rec_T[r, s] temperatures,
+    rec_q[r, s] = <|v|^4>/<|v|^2>^2, rec_lns[r] = ln of the free-cooling
+    velocity rescaling factor.
+    """
+    dim = v.shape[1]
+    ns = start.shape[0] - 1
+    npair = pi.shape[0]
+    mode = ipar[0]
+    bath = ipar[1]
+    hist_every = ipar[2]
+    hist_from = ipar[3]
+    step = fpar[0]
+    xi2 = fpar[1]
+    t_target = fpar[2]
+    t_bath = fpar[3]
+    hwidth = fpar[4]
+    nbins = hist.shape[1]
+    cum = np.empty(npair)
+    gmax = np.empty(npair)
+    g = np.empty(dim)
+    buf = np.empty(dim)
+    com = np.zeros(dim)
+    e2 = np.empty(ns)
+    e4 = np.empty(ns)
+    e2b = np.empty(ns)
+    e4b = np.empty(ns)
+    ncount = np.empty(ns)
+    for s in range(ns):
+        ncount[s] = start[s + 1] - start[s]
+    s0, s1, s2, s3 = rng[0], rng[1], rng[2], rng[3]
+    t = clock[0]
+    t_sweep = clock[1]
+    ncand = tally[0]
+    for r in range(n_steps):
+        # ---- step length from the Gaussian collision frequency at the current T
+        nu = 0.0
+        ntot = 0.0
+        for s in range(ns):
+            if s == bath:
+                continue
+            fs = 0.0
+            for s2_ in range(ns):
+                fs += nu_w[s, s2_] * math.sqrt(2.0 * temps[s] / mass[s]
+                                               + 2.0 * temps[s2_] / mass[s2_])
+            nu += ncount[s] * fs
+            ntot += ncount[s]
+        dt = step * ntot / nu
+        t_end = t_sweep + dt
+        # ---- collision phase
+        rate = _rates(vmax2, pi, pj, pc, cum)
+        for k in range(npair):
+            gmax[k] = math.sqrt(vmax2[pi[k]]) + math.sqrt(vmax2[pj[k]])
+        if rate > 0.0:
+            inv = 1.0 / rate
+            while t + inv <= t_end:
+                t += inv
+                ncand += 1
+                rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                x = _unit(rr) * rate
+                k = 0
+                while k < npair - 1 and x >= cum[k]:
+                    k += 1
+                i = pi[k]
+                j = pj[k]
+                rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                if i == j:
+                    p = start[i] + int(_unit(rr) * ncount[i])
+                    rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                    q = start[i] + int(_unit(rr) * (ncount[i] - 1.0))
+                    if q >= p:
+                        q += 1
+                else:
+                    p = start[i] + int(_unit(rr) * ncount[i])
+                    rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                    q = start[j] + int(_unit(rr) * ncount[j])
+                g2 = 0.0
+                for c in range(dim):
+                    g[c] = v[p, c] - v[q, c]
+                    g2 += g[c] * g[c]
+                rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                y = _unit(rr) * gmax[k]
+                if y * y >= g2:
+                    continue
+                # accepted
+                s0, s1, s2, s3 = _delta(g, g2, dim, buf, s0, s1, s2, s3, zx, zr)
+                a = ap[k]
+                b = aq[k]
+                wp = 0.0
+                wq = 0.0
+                for c in range(dim):
+                    x1 = v[p, c] - a * buf[c]
+                    v[p, c] = x1
+                    wp += (x1 - com[c]) * (x1 - com[c])
+                    if b != 0.0:
+                        x2 = v[q, c] + b * buf[c]
+                        v[q, c] = x2
+                        wq += (x2 - com[c]) * (x2 - com[c])
+                counts[i, j] += 1
+                if wp > vmax2[i] or (b != 0.0 and wq > vmax2[j]):
+                    if wp > vmax2[i]:
+                        vmax2[i] = wp
+                    if b != 0.0 and wq > vmax2[j]:
+                        vmax2[j] = wq
+                    rate = _rates(vmax2, pi, pj, pc, cum)
+                    for kk in range(npair):
+                        gmax[kk] = math.sqrt(vmax2[pi[kk]]) + math.sqrt(vmax2[pj[kk]])
+                    inv = 1.0 / rate
+        # ---- sweep at t_end
+        lns = 0.0
+        if mode == 1:
+            # measure before the kick (about the current centre of mass)
+            _measure(v, start, mass, dim, com, e2b, e4b, vmax2)
+            amp = math.sqrt(xi2 * dt)
+            for p in range(v.shape[0]):
+                for c in range(dim):
+                    z, s0, s1, s2, s3 = _normal(s0, s1, s2, s3, zx, zr)
+                    v[p, c] += amp * z
+        elif mode == 3:
+            b0 = start[bath]
+            b1 = start[bath + 1]
+            sd = math.sqrt(t_bath / mass[bath])
+            for p in range(b0, b1):
+                for c in range(dim):
+                    z, s0, s1, s2, s3 = _normal(s0, s1, s2, s3, zx, zr)
+                    v[p, c] = sd * z
+        if mode == 3:
+            for c in range(dim):
+                com[c] = 0.0
+        else:
+            _centre_of_mass(v, start, mass, dim, com, -1)
+            for p in range(v.shape[0]):
+                for c in range(dim):
+                    v[p, c] -= com[c]
+            for c in range(dim):
+                com[c] = 0.0
+        _measure(v, start, mass, dim, com, e2, e4, vmax2)
+        if mode == 2:
+            emix = 0.0
+            for s in range(ns):
+                emix += mass[s] * e2[s]
+            tmix = emix / (dim * v.shape[0])
+            f = math.sqrt(t_target / tmix)
+            lns = math.log(f)
+            for p in range(v.shape[0]):
+                for c in range(dim):
+                    v[p, c] *= f
+            for s in range(ns):
+                e2[s] *= f * f
+                e4[s] *= f * f * f * f
+                vmax2[s] *= f * f
+        for s in range(ns):
+            tn = mass[s] * e2[s] / (dim * ncount[s])
+            qn = ncount[s] * e4[s] / (e2[s] * e2[s])
+            if mode == 1:
+                tb = mass[s] * e2b[s] / (dim * ncount[s])
+                qb = ncount[s] * e4b[s] / (e2b[s] * e2b[s])
+                rec_T[r, s] = 0.5 * (tn + tb)
+                rec_q[r, s] = 0.5 * (qn + qb)
+            else:
+                rec_T[r, s] = tn
+                rec_q[r, s] = qn
+            temps[s] = tn
+        t_sweep = t_end
+        rec_t[r] = t_end
+        rec_lns[r] = lns
+        gstep = step0 + r
+        if gstep >= hist_from and (gstep - hist_from) % hist_every == 0:
+            for s in range(ns):
+                v0 = math.sqrt(2.0 * temps[s] / mass[s])
+                scale = nbins / (2.0 * hwidth * v0)
+                for p in range(start[s], start[s + 1]):
+                    for c in range(dim):
+                        bi = int(math.floor((v[p, c] + hwidth * v0) * scale))
+                        if 0 <= bi < nbins:
+                            hist[s, bi] += 1.0
+    rng[0], rng[1], rng[2], rng[3] = s0, s1, s2, s3
+    clock[0] = t
+    clock[1] = t_sweep
+    tally[0] = ncand
+    tally[1] += n_steps

@@ -1,0 +1,402 @@
+"""The DSMC run loop, checkpoints, replicas and the result object."""
+
+from __future__ import annotations
+
+import logging
+import math
+import multiprocessing as mp
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from granmix.atomic import atomic_write_bytes
+from granmix.dsmc import estimators as E
+from granmix.dsmc import kernels as K
+from granmix.dsmc.engine import HIST_BINS, HIST_WIDTH, Config, Replica
+from granmix.mixture import Mixture, ParameterError
+
+__all__ = ["simulate", "DSMCResult", "DEFAULT_BURN_IN", "DEFAULT_STEP",
+           "replica_checkpoint_path"]
+
+log = logging.getLogger("granmix.dsmc")
+
+#: burn-in (collisions per particle) when ``burn_in=None``
+DEFAULT_BURN_IN = 50.0
+#: collisions per particle between two sweeps (thermostat, majorant, record)
+DEFAULT_STEP = 0.5
+#: wall seconds a kernel call aims at (progress and checkpoint granularity)
+_CHUNK_SECONDS = 0.25
+
+
+@dataclass(frozen=True)
+class DSMCResult:
+    """Result of :func:`simulate` (all arrays over species s = 0..N-1).
+
+    temperature_ratio, temperature_ratio_err : T1/T2 (species 0 over species 1)
+        and its standard error (batch means pooled over replicas); NaN for one
+        species.
+    temperatures, temperatures_err : (N,) steady temperatures [energy]; for
+        free cooling scaled to the mixture temperature of the heating.
+    a2, a2_err : (N,) kurtosis a2 = d/(d+2) <c^4>/<c^2>^2 - 1 and its error.
+    collisions : (N, N) accepted collisions per species pair over the whole run
+        (burn-in included; symmetric, an i-j count appears at [i, j] and [j, i]).
+    collisions_per_particle : measured production collisions per particle
+        (per replica, averaged over replicas).
+    candidates : candidate pairs tested; acceptance = accepted/candidates.
+    wall_seconds, collisions_per_second : compute wall time (summed over the
+        sessions of a resumed run, max over parallel workers) and accepted
+        collisions per second of it (all workers together).
+    cooling_rate, cooling_rate_err : free cooling only, zeta at the reported
+        mixture temperature [1/time]; NaN otherwise.
+    time, temperature_series : (n,) and (n, N) time series of replica 0
+        (burn-in included) every ``samples`` collisions per particle.
+    histogram_edges (B+1,), histograms (N, B), gaussian (B,) : density of
+        c = v_x/v0_s (all Cartesian components, v0_s = sqrt(2 T_s/m_s)) after
+        burn-in, and the Gaussian exp(-c^2)/sqrt(pi) at the bin centres.
+    """
+
+    temperature_ratio: float
+    temperature_ratio_err: float
+    temperatures: np.ndarray
+    temperatures_err: np.ndarray
+    a2: np.ndarray
+    a2_err: np.ndarray
+    collisions: np.ndarray
+    collisions_per_particle: float
+    candidates: int
+    acceptance: float
+    wall_seconds: float
+    collisions_per_second: float
+    seed: int
+    particles: int
+    workers: int
+    replicas: int
+    burn_in: float
+    step: float
+    heating: str
+    dim: int
+    cooling_rate: float
+    cooling_rate_err: float
+    time: np.ndarray
+    temperature_series: np.ndarray
+    histogram_edges: np.ndarray
+    histograms: np.ndarray
+    gaussian: np.ndarray
+    resumed: bool = False
+    messages: tuple = field(default=())
+
+    def to_dict(self) -> dict:
+        """JSON-ready dictionary (arrays as lists)."""
+        out = {}
+        for name in self.__dataclass_fields__:
+            val = getattr(self, name)
+            if isinstance(val, np.ndarray):
+                val = val.tolist()
+            elif isinstance(val, tuple):
+                val = list(val)
+            elif isinstance(val, (np.floating, np.integer)):
+                val = val.item()
+            out[name] = val
+        return out
+
+    def physics(self) -> dict:
+        """The fields a rerun with the same seed reproduces bit for bit."""
+        d = self.to_dict()
+        for name in ("wall_seconds", "collisions_per_second", "resumed", "messages"):
+            d.pop(name)
+        return d
+
+
+def replica_checkpoint_path(checkpoint, replica: int, workers: int) -> Path:
+    """FILE for a single replica; FILE.rK for replica K of several."""
+    path = Path(checkpoint)
+    return path if workers == 1 else path.with_name(f"{path.name}.r{replica}")
+
+
+def _check_number(name, value, minimum, integer=False, allow_equal=True):
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if ok:
+        ok = math.isfinite(value) and (value >= minimum if allow_equal else value > minimum)
+        if integer:
+            ok = ok and float(value).is_integer()
+    if not ok:
+        kind = "an integer" if integer else "a number"
+        rel = ">=" if allow_equal else ">"
+        raise ParameterError(f"{name}: must be {kind} {rel} {minimum}, got {value!r}")
+
+
+# ------------------------------------------------------------- one replica
+def _run_replica(cfg: Config, checkpoint, checkpoint_interval, resume, report=None):
+    """Run one replica to the end; returns (replica, messages, resumed)."""
+    rep = Replica(cfg)
+    messages = []
+    resumed = False
+    if checkpoint is not None:
+        path = Path(checkpoint)
+        if resume:
+            if path.exists():
+                try:
+                    data = path.read_bytes()
+                except OSError as exc:
+                    raise ParameterError(f"checkpoint: cannot read {path}: {exc}") from None
+                rep.load_bytes(data, where=str(path))
+                resumed = True
+                messages.append(f"resuming from {path} at step {rep.steps_done}/{rep.n_steps}")
+            else:
+                messages.append(f"checkpoint {path} does not exist yet: starting afresh")
+        elif path.exists() and not path.is_file():
+            raise ParameterError(f"checkpoint: {path} is not a file")
+    for m in messages:
+        log.info(m)
+    if report is not None:
+        report(rep.steps_done, rep.n_steps)
+    last_write = time.monotonic()
+    chunk = 1
+    while not rep.done:
+        t0 = time.perf_counter()
+        ran = rep.advance(chunk)
+        dt = time.perf_counter() - t0
+        rep.wall[0] += dt
+        if dt < _CHUNK_SECONDS / 2:
+            chunk = min(chunk * 2, 1 << 20)
+        elif dt > _CHUNK_SECONDS * 2 and chunk > 1:
+            chunk //= 2
+        if report is not None:
+            report(rep.steps_done, rep.n_steps)
+        if checkpoint is not None and (time.monotonic() - last_write >= checkpoint_interval
+                                       or rep.done):
+            atomic_write_bytes(checkpoint, rep.to_bytes())
+            last_write = time.monotonic()
+        if ran == 0:
+            break
+    if checkpoint is not None and rep.done and not Path(checkpoint).exists():
+        atomic_write_bytes(checkpoint, rep.to_bytes())
+    return rep, messages, resumed
+
+
+def _summary(rep: Replica) -> dict:
+    """What the parent needs from a finished replica (picklable arrays)."""
+    return {
+        "rec_t": rep.rec_t, "rec_T": rep.rec_T, "rec_q": rep.rec_q, "rec_lns": rep.rec_lns,
+        "counts": rep.counts, "counts_burn": rep.counts_burn, "tally": rep.tally,
+        "hist": rep.hist, "wall": float(rep.wall[0]), "n_burn": rep.n_burn,
+        "record_every": rep.record_every, "n_per_species": rep.counts_per_species,
+        "bath": rep.bath, "mode": rep.mode,
+    }
+
+
+def _worker(cfg, checkpoint, interval, resume, queue):
+    try:
+        def report(done, total):
+            queue.put(("progress", cfg.replica, done, total))
+        rep, messages, resumed = _run_replica(cfg, checkpoint, interval, resume, report)
+        queue.put(("done", cfg.replica, _summary(rep), messages, resumed))
+    except BaseException as exc:  # noqa: BLE001 - sent back to the parent
+        queue.put(("error", cfg.replica, exc))
+
+
+# ----------------------------------------------------------------- driver
+def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: float = 500.0,
+             burn_in: float | None = None, seed: int = 1, workers: int = 1,
+             checkpoint=None, checkpoint_interval: float = 10.0, resume: bool = False,
+             progress: bool = False, samples: float = 1.0, step: float = DEFAULT_STEP,
+             initial_temperatures=None) -> DSMCResult:
+    """DSMC of the homogeneous Boltzmann-Enskog equation of ``mixture`` under ``heating``.
+
+    Parameters
+    ----------
+    mixture : a single-point :class:`~granmix.mixture.Mixture` (d >= 2).
+    heating : WhiteNoise, FreeCooling, ElasticBath or None (no heating).
+    particles : particles per replica, split among species by number fraction.
+    collisions : mean collisions per particle after burn-in, all replicas
+        together (each of the ``workers`` replicas runs collisions/workers).
+    burn_in : collisions per particle discarded first, in every replica
+        (None: ``DEFAULT_BURN_IN`` = 50; the run starts from Gaussians at
+        the theory's steady temperatures, so it is mostly far more than needed).
+    seed : integer seed; replica k draws from SeedSequence(seed, spawn_key=(k,)).
+    workers : independent replicas, run in parallel processes.
+    checkpoint : file for the full state (replica k of several: FILE.rK),
+        written atomically every ``checkpoint_interval`` wall seconds and at the end.
+    resume : continue from ``checkpoint`` if it exists (else start afresh,
+        saying so in ``messages``).  A resumed run gives the uninterrupted
+        run's result bit for bit.
+    progress : show a progress bar on stderr (after 2 s, only on a terminal).
+    samples : interval of the returned time series, collisions per particle.
+    step : collisions per particle between two sweeps (heating applied,
+        majorant recomputed, temperatures recorded).  The white-noise
+        splitting error is O(step^2) (docs/dsmc.md).
+    initial_temperatures : (N,) starting temperatures (default: the theory's
+        steady state; all 1 without heating).
+    """
+    if not isinstance(mixture, Mixture):
+        raise ParameterError("mixture: expected a granmix Mixture")
+    _check_number("particles", particles, 2, integer=True)
+    _check_number("collisions", collisions, 0, allow_equal=False)
+    if burn_in is not None:
+        _check_number("burn_in", burn_in, 0)
+    _check_number("seed", seed, 0, integer=True)
+    _check_number("workers", workers, 1, integer=True)
+    _check_number("checkpoint_interval", checkpoint_interval, 0, allow_equal=False)
+    _check_number("samples", samples, 0, allow_equal=False)
+    _check_number("step", step, 0, allow_equal=False)
+    if step > 10:
+        raise ParameterError(f"step: at most 10 collisions per particle, got {step}")
+    particles, seed, workers = int(particles), int(seed), int(workers)
+    burn = DEFAULT_BURN_IN if burn_in is None else float(burn_in)
+    init = None if initial_temperatures is None else tuple(
+        float(x) for x in np.asarray(initial_temperatures, dtype=float).ravel())
+    cfgs = [Config(mixture=mixture, heating=heating, particles=particles,
+                   collisions=float(collisions) / workers, burn_in=burn, step=float(step),
+                   samples=float(samples), seed=seed, replica=k, initial_temperatures=init)
+            for k in range(workers)]
+    Replica(cfgs[0])  # validate everything here, before any process starts
+    paths = [None if checkpoint is None else replica_checkpoint_path(checkpoint, k, workers)
+             for k in range(workers)]
+    show = progress and sys.stderr.isatty()
+    bar = None
+    if show:
+        from tqdm import tqdm
+        bar = tqdm(total=1.0, file=sys.stderr, delay=2.0, unit="run",
+                   bar_format="{l_bar}{bar}| {elapsed}<{remaining}")
+    fractions = [0.0] * workers
+
+    def report_for(k):
+        def report(done, total):
+            fractions[k] = done / total
+            if bar is not None:
+                bar.n = sum(fractions) / workers
+                bar.refresh()
+        return report
+
+    t_start = time.perf_counter()
+    try:
+        if workers == 1:
+            rep, messages, resumed = _run_replica(cfgs[0], paths[0], checkpoint_interval,
+                                                  resume, report_for(0))
+            summaries = [_summary(rep)]
+            all_messages = list(messages)
+            any_resumed = resumed
+        else:
+            summaries, all_messages, any_resumed = _run_parallel(
+                cfgs, paths, checkpoint_interval, resume, report_for)
+    finally:
+        if bar is not None:
+            bar.close()
+    elapsed = time.perf_counter() - t_start
+    return _combine(mixture, heating, summaries, cfgs[0], seed, particles, workers,
+                    all_messages, any_resumed, elapsed)
+
+
+def _run_parallel(cfgs, paths, interval, resume, report_for):
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    procs = [ctx.Process(target=_worker, args=(cfg, path, interval, resume, queue), daemon=True)
+             for cfg, path in zip(cfgs, paths)]
+    for p in procs:
+        p.start()
+    results = {}
+    messages = []
+    resumed = False
+    reporters = [report_for(k) for k in range(len(cfgs))]
+    try:
+        while len(results) < len(cfgs):
+            try:
+                item = queue.get(timeout=1.0)
+            except Exception:  # noqa: BLE001 - queue.Empty: check the workers are alive
+                dead = [p for p in procs if p.exitcode not in (None, 0)]
+                if dead:
+                    raise RuntimeError(f"a DSMC worker died (exit code {dead[0].exitcode})") \
+                        from None
+                continue
+            kind, k = item[0], item[1]
+            if kind == "progress":
+                reporters[k](item[2], item[3])
+            elif kind == "done":
+                results[k] = item[2]
+                messages.extend(f"replica {k}: {m}" for m in item[3])
+                resumed = resumed or item[4]
+            else:
+                raise item[2]
+    finally:
+        for p in procs:
+            if p.is_alive() and len(results) < len(cfgs):
+                p.terminate()
+            p.join()
+    return [results[k] for k in range(len(cfgs))], messages, resumed
+
+
+def _combine(mixture, heating, summaries, cfg, seed, particles, workers, messages,
+             resumed, elapsed) -> DSMCResult:
+    d = mixture.dim
+    ns = mixture.n_species
+    s0 = summaries[0]
+    n_burn = s0["n_burn"]
+    bT, bq, blns, bdt = [], [], [], []
+    total_counts = np.zeros((ns, ns), dtype=np.int64)
+    prod_counts = np.zeros((ns, ns), dtype=np.int64)
+    hist = np.zeros((ns, HIST_BINS))
+    candidates = 0
+    wall = 0.0
+    for s in summaries:
+        T = s["rec_T"][n_burn:]
+        q = s["rec_q"][n_burn:]
+        a2 = E.kurtosis_from_q(q, d)
+        t = s["rec_t"]
+        dts = np.diff(np.concatenate([[0.0], t]))[n_burn:]
+        bT.append(E.batch_values(T))
+        bq.append(E.batch_values(a2))
+        blns.append(E.batch_values(s["rec_lns"][n_burn:]))
+        bdt.append(E.batch_values(dts))
+        total_counts += s["counts"]
+        prod_counts += s["counts"] - s["counts_burn"]
+        hist += s["hist"]
+        candidates += int(s["tally"][0])
+        wall = max(wall, s["wall"])
+    bT = np.concatenate(bT)
+    bq = np.concatenate(bq)
+    temps, temps_err = E.mean_and_error(bT)
+    a2, a2_err = E.mean_and_error(bq)
+    if ns >= 2:
+        ratio, ratio_err = E.ratio_and_error(bT[:, 0], bT[:, 1])
+    else:
+        ratio, ratio_err = float("nan"), float("nan")
+    cooling, cooling_err = float("nan"), float("nan")
+    if s0["mode"] == K.MODE_FREE_COOLING:
+        # velocities rescaled by f each step of length dt: zeta = 2 ln f / dt
+        cooling, cooling_err = E.ratio_and_error(2.0 * np.concatenate(blns),
+                                                 np.concatenate(bdt))
+    n_per = s0["n_per_species"]
+    active = np.ones(ns, dtype=bool)
+    if s0["bath"] >= 0:
+        active[s0["bath"]] = False
+    # particle-collisions of the active particles, per active particle and replica
+    involved = 0.0
+    for i in range(ns):
+        for j in range(ns):
+            involved += prod_counts[i, j] * (int(active[i]) + int(active[j]))
+    cpp = involved / (n_per[active].sum() * len(summaries))
+    sym = total_counts + total_counts.T - np.diag(np.diag(total_counts))
+    accepted = int(total_counts.sum())
+    wall = max(wall, 1e-12)
+    step_idx = np.arange(0, len(s0["rec_t"]), s0["record_every"])
+    edges = np.linspace(-HIST_WIDTH, HIST_WIDTH, HIST_BINS + 1)
+    width = edges[1] - edges[0]
+    tot = hist.sum(axis=1, keepdims=True)
+    dens = np.divide(hist, tot * width, out=np.zeros_like(hist), where=tot > 0)
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    return DSMCResult(
+        temperature_ratio=float(ratio), temperature_ratio_err=float(ratio_err),
+        temperatures=temps, temperatures_err=temps_err, a2=a2, a2_err=a2_err,
+        collisions=sym, collisions_per_particle=float(cpp), candidates=candidates,
+        acceptance=accepted / max(candidates, 1), wall_seconds=float(wall),
+        collisions_per_second=accepted / wall, seed=seed, particles=particles,
+        workers=workers, replicas=len(summaries), burn_in=cfg.burn_in, step=cfg.step,
+        heating="none" if heating is None else heating.name, dim=d,
+        cooling_rate=float(cooling), cooling_rate_err=float(cooling_err),
+        time=s0["rec_t"][step_idx].copy(), temperature_series=s0["rec_T"][step_idx].copy(),
+        histogram_edges=edges, histograms=dens, gaussian=np.exp(-centres**2) / math.sqrt(math.pi),
+        resumed=bool(resumed), messages=tuple(messages))
