@@ -23,7 +23,8 @@ import math
 
 import numpy as np
 
-__all__ = ["balance_constant", "pair_weight", "energy_loss", "collisional_loss", "cooling_rates", "collision_frequency",
+__all__ = ["balance_constant", "pair_weight", "energy_loss", "loss_coefficients",
+           "binary_loss", "collisional_loss", "cooling_rates", "collision_frequency",
            "beta3"]
 
 
@@ -44,17 +45,43 @@ def pair_weight(mixture, density=None) -> np.ndarray:
             * mixture.pair_diameter ** (mixture.dim - 1) * n[..., None, :])
 
 
+def loss_coefficients(mass, weight, restitution):
+    """Split L_i = sum_j [A_ij g_ij^2 + B_ij (T_i - T_j)] g_ij into its
+    temperature-independent coefficients
+
+        A_ij = m_i w_ij mu_ji^2 (1 - alpha_ij^2),
+        B_ij = 4 m_i w_ij mu_ji (1 + alpha_ij) / (m_i + m_j),
+
+    with w_ij = K_d chi_ij sigma_ij^(d-1) n_j; shapes (..., N, N)."""
+    mi, mj = mass[..., :, None], mass[..., None, :]
+    mu_ji = mj / (mi + mj)
+    a = mi * weight * mu_ji**2 * (1.0 - restitution**2)
+    b = 4.0 * mi * weight * mu_ji * (1.0 + restitution) / (mi + mj)
+    return a, b
+
+
 def energy_loss(mass, temperatures, weight, restitution) -> np.ndarray:
     """L_i from plain arrays: masses (..., N), temperatures (..., N),
     pair weights w_ij = K_d chi_ij sigma_ij^(d-1) n_j (..., N, N) and
     restitution (..., N, N).  See the module docstring."""
     T = temperatures
-    mi, mj = mass[..., :, None], mass[..., None, :]
-    g2 = 2.0 * T[..., :, None] / mi + 2.0 * T[..., None, :] / mj
-    mu_ji = mj / (mi + mj)
-    bracket = (mu_ji * (1.0 - restitution**2) * g2
-               + 4.0 * (1.0 + restitution) * (T[..., :, None] - T[..., None, :]) / (mi + mj))
-    return mass * np.sum(weight * mu_ji * bracket * np.sqrt(g2), axis=-1)
+    a, b = loss_coefficients(mass, weight, restitution)
+    g2 = 2.0 * T[..., :, None] / mass[..., :, None] + 2.0 * T[..., None, :] / mass[..., None, :]
+    return np.sum((a * g2 + b * (T[..., :, None] - T[..., None, :])) * np.sqrt(g2), axis=-1)
+
+
+def binary_loss(gamma, a11, a12, a21, a22, b12, b21, inv_m1, inv_m2):
+    """(L_1, L_2) of two species at T1 = gamma, T2 = 1, from the coefficients of
+    :func:`loss_coefficients` given as flat arrays (elementwise in every
+    argument, for vectorised root finders)."""
+    g11 = 4.0 * gamma * inv_m1
+    g12 = 2.0 * gamma * inv_m1 + 2.0 * inv_m2
+    g22 = 4.0 * inv_m2
+    s12 = np.sqrt(g12)
+    cross = gamma - 1.0
+    loss1 = a11 * g11 * np.sqrt(g11) + (a12 * g12 + b12 * cross) * s12
+    loss2 = a22 * g22 * np.sqrt(g22) + (a21 * g12 - b21 * cross) * s12
+    return loss1, loss2
 
 
 def collisional_loss(mixture, temperatures, *, density=None) -> np.ndarray:

@@ -41,14 +41,14 @@ from scipy.optimize import elementwise
 from granmix.heating import (ElasticBath, EnergyInput, FreeCooling, GaussianThermostat, Tracer,
                              WhiteNoise)
 from granmix.mixture import Mixture, ParameterError
-from granmix.theory.balance import (collision_frequency, collisional_loss, energy_loss,
-                                    pair_weight)
+from granmix.theory.balance import (binary_loss, collision_frequency, collisional_loss,
+                                    energy_loss, loss_coefficients, pair_weight)
 
 __all__ = ["SteadyState", "steady_state", "METHODS", "energy_input"]
 
 #: ln(gamma) range searched by the bracketing method
 LOG_RATIO_RANGE = 30.0
-_SCAN = np.linspace(-LOG_RATIO_RANGE, LOG_RATIO_RANGE, 25) + 0.0123456789
+_SCAN = np.linspace(-LOG_RATIO_RANGE, LOG_RATIO_RANGE, 13) + 0.0123456789
 
 
 @dataclass(frozen=True)
@@ -188,23 +188,19 @@ def _binary_equation(heating):
     return "bath"
 
 
-def _binary_residual(u, m1, m2, w11, w12, w21, w22, a11, a12, a22, f1, f2, kind, solved):
+def _binary_residual(u, a11, a12, a21, a22, b12, b21, inv_m1, inv_m2, f1, f2, kind, solved):
     """Residual in u = ln(T1/T2) with T2 = 1, elementwise over flat arrays."""
     gamma = np.exp(u)
-    T = np.stack([gamma, np.ones_like(gamma)], axis=-1)
-    mass = np.stack([m1, m2], axis=-1)
-    weight = np.stack([np.stack([w11, w12], -1), np.stack([w21, w22], -1)], -2)
-    alpha = np.stack([np.stack([a11, a12], -1), np.stack([a12, a22], -1)], -2)
-    loss = energy_loss(mass, T, weight, alpha)
+    loss1, loss2 = binary_loss(gamma, a11, a12, a21, a22, b12, b21, inv_m1, inv_m2)
     # scale out the growth ~ (1 + gamma)^(3/2) so values stay O(1)
     scale = (1.0 + gamma) ** 1.5
     if kind == "forced":
-        res = loss[..., 0] * f2 - loss[..., 1] * f1
+        res = loss1 * f2 - loss2 * f1
     elif kind == "cooling":
-        res = loss[..., 0] - gamma * loss[..., 1]
+        res = loss1 - gamma * loss2
         scale = scale * (1.0 + gamma)
     else:
-        res = loss[..., solved] if solved == 0 else -loss[..., solved]
+        res = loss1 if solved == 0 else -loss2
     return res / scale
 
 
@@ -226,9 +222,9 @@ def _solve_bracket(mixture: Mixture, heating, *, xtol=1e-14) -> SteadyState:
         solved = heating.tracer
     else:
         solved = 0
-    args = (mass[:, 0], mass[:, 1], weight[:, 0, 0], weight[:, 0, 1], weight[:, 1, 0],
-            weight[:, 1, 1], alpha[:, 0, 0], alpha[:, 0, 1], alpha[:, 1, 1],
-            power[:, 0], power[:, 1])
+    a, b = loss_coefficients(mass, weight, alpha)
+    args = (a[:, 0, 0], a[:, 0, 1], a[:, 1, 0], a[:, 1, 1], b[:, 0, 1], b[:, 1, 0],
+            1.0 / mass[:, 0], 1.0 / mass[:, 1], power[:, 0], power[:, 1])
 
     # scan for sign changes: brackets, and a check that the root is unique
     scan = _binary_residual(_SCAN[:, None], *args, kind, solved)  # (n_scan, size)

@@ -1,0 +1,74 @@
+"""Vectorised steady-state solver against a plain scipy.optimize.brentq loop.
+
+Prints the time for N binary parameter points (white noise, random mass and
+size ratios, compositions and restitution coefficients) solved in one
+vectorised call, the time for a loop of brentq over the same points, their
+ratio, and the largest difference between the two (must be < 1e-10).
+
+    python benchmarks/theory_bench.py [--points 100000] [--loop-points 100000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from scipy.optimize import brentq
+
+from granmix import Mixture, WhiteNoise
+from granmix.theory import steady_state
+from granmix.theory.closed_forms import white_noise_residual
+
+
+def random_points(n, seed=2002):
+    rng = np.random.default_rng(seed)
+    return dict(mass_ratio=10 ** rng.uniform(-2, 2, n), size_ratio=10 ** rng.uniform(-0.5, 0.5, n),
+                density_ratio=10 ** rng.uniform(-1, 1, n), a11=rng.uniform(0.3, 1.0, n),
+                a22=rng.uniform(0.3, 1.0, n), a12=rng.uniform(0.3, 1.0, n))
+
+
+def vectorised(p):
+    alpha = np.empty(p["a11"].shape + (2, 2))
+    alpha[:, 0, 0], alpha[:, 1, 1] = p["a11"], p["a22"]
+    alpha[:, 0, 1] = alpha[:, 1, 0] = p["a12"]
+    m = Mixture.binary(p["mass_ratio"], p["size_ratio"], p["density_ratio"], alpha)
+    return steady_state(m, WhiteNoise())
+
+
+def loop(p, count):
+    out = np.empty(count)
+    for k in range(count):
+        args = (1.0, p["mass_ratio"][k], 1.0, p["density_ratio"][k], 1.0, p["size_ratio"][k],
+                p["a11"][k], p["a22"][k], p["a12"][k])
+        out[k] = brentq(white_noise_residual, 1e-12, 1e12, args=args, xtol=1e-15, rtol=1e-15,
+                        maxiter=500)
+    return out
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--points", type=int, default=100_000)
+    parser.add_argument("--loop-points", type=int, default=None,
+                        help="points for the brentq loop (default: all)")
+    args = parser.parse_args()
+    p = random_points(args.points)
+    vectorised({k: v[:10] for k, v in p.items()})  # warm-up
+    t0 = time.perf_counter()
+    res = vectorised(p)
+    t_vec = time.perf_counter() - t0
+    count = args.loop_points or args.points
+    t0 = time.perf_counter()
+    ref = loop(p, count)
+    t_loop = (time.perf_counter() - t0) * args.points / count
+    diff = np.max(np.abs(res.temperature_ratio[:count] - ref))
+    print(f"points: {args.points}")
+    print(f"vectorised steady_state: {t_vec:.3f} s ({np.count_nonzero(res.success)} succeeded)")
+    print(f"brentq loop: {t_loop:.3f} s" + ("" if count == args.points
+                                          else f" (extrapolated from {count} points)"))
+    print(f"speed-up: {t_loop / t_vec:.1f}x")
+    print(f"max |gamma_vectorised - gamma_brentq|: {diff:.2e} (required < 1e-10)")
+
+
+if __name__ == "__main__":
+    main()
