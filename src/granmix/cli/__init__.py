@@ -17,6 +17,7 @@ from granmix.mixture import ParameterError
 #: sub-command name -> "module:attribute"
 COMMANDS = {
     "ratio": "granmix.cli.ratio:ratio",
+    "reproduce": "granmix.cli.reproduce:reproduce",
 }
 
 

@@ -1,0 +1,281 @@
+"""Building blocks of the paper's figures: parameter points, curves, panels.
+
+Every figure of Barrat and Trizac (2002) is a binary mixture in 3D in the
+Boltzmann limit (chi_ij = 1), with m1 = sigma1 = n1 = 1, so a point is fixed
+by the ratios m2/m1, sigma2/sigma1, n2/n1, the three restitution coefficients
+alpha_11, alpha_22, alpha_12 and the heating.  A :class:`Case` is one such
+point (plain floats: it is what a DSMC worker receives and what the DSMC
+cache is keyed by); a :class:`Curve` is a one-parameter family of them with
+its theory values; a :class:`Panel` holds curves, experimental points and
+bands; a :class:`FigureSpec` one or two panels.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from granmix.heating import ElasticBath, FreeCooling, WhiteNoise
+from granmix.mixture import Mixture, ParameterError
+from granmix.theory import steady_state
+
+__all__ = ["Case", "Curve", "Panel", "FigureSpec", "Experiment", "Band", "DSMCValue",
+           "HEATING_NAMES", "alpha_matrix", "binary_mixture", "heating_object",
+           "theory_gamma", "eq_biben_gamma", "biben_epsilon"]
+
+#: the heatings the figures use, by command-line name
+HEATING_NAMES = ("white-noise", "free-cooling", "elastic-bath")
+
+
+def heating_object(name: str):
+    """The heating for ``name``; the elastic bath is the paper's species 2 (index 1)."""
+    if name == "white-noise":
+        return WhiteNoise()
+    if name == "free-cooling":
+        return FreeCooling()
+    if name == "elastic-bath":
+        return ElasticBath(bath=1)
+    raise ParameterError(f"heating: unknown mechanism {name!r}; choose one of "
+                         f"{', '.join(HEATING_NAMES)}")
+
+
+def alpha_matrix(alpha11, alpha22, alpha12) -> np.ndarray:
+    """(..., 2, 2) restitution matrix from the three (broadcastable) coefficients."""
+    a11, a22, a12 = np.broadcast_arrays(*(np.asarray(a, dtype=float)
+                                          for a in (alpha11, alpha22, alpha12)))
+    return np.stack([np.stack([a11, a12], axis=-1), np.stack([a12, a22], axis=-1)], axis=-2)
+
+
+def binary_mixture(mass_ratio, size_ratio, density_ratio, alpha11, alpha22, alpha12) -> Mixture:
+    """3D Boltzmann-limit binary mixture, all arguments broadcast into batch axes."""
+    shape = np.broadcast_shapes(*(np.shape(v) for v in
+                                  (mass_ratio, size_ratio, density_ratio,
+                                   alpha11, alpha22, alpha12)))
+    mr, sr, dr = (np.broadcast_to(np.asarray(v, dtype=float), shape)
+                  for v in (mass_ratio, size_ratio, density_ratio))
+    alpha = np.broadcast_to(alpha_matrix(alpha11, alpha22, alpha12), shape + (2, 2))
+    return Mixture.binary(mr, sr, dr, np.array(alpha), dim=3, correlation="boltzmann")
+
+
+def theory_gamma(heating: str, mass_ratio, size_ratio=1.0, density_ratio=1.0,
+                 alpha11=1.0, alpha22=1.0, alpha12=1.0):
+    """gamma = T1/T2 from the Gaussian energy balance (eq:T1T2), vectorised.
+
+    Returns ``(gamma, success)`` arrays.  Where all three coefficients are 1
+    (elastic) the solver reports no steady state for white noise (nothing
+    dissipates); gamma is then the equipartition value 1 and counts as found.
+    """
+    mix = binary_mixture(mass_ratio, size_ratio, density_ratio, alpha11, alpha22, alpha12)
+    state = steady_state(mix, heating_object(heating))
+    gamma = np.asarray(state.temperature_ratio, dtype=float)
+    ok = np.asarray(state.success, dtype=bool)
+    elastic = np.all(mix.restitution == 1.0, axis=(-1, -2))
+    gamma = np.where(elastic & ~ok, 1.0, gamma)
+    return gamma, ok | elastic
+
+
+def biben_epsilon(size_ratio, density_ratio):
+    """epsilon = 4 n1 / (n2 (1 + sigma2/sigma1)^2) of eq:biben."""
+    return 4.0 / (np.asarray(density_ratio, dtype=float)
+                  * (1.0 + np.asarray(size_ratio, dtype=float)) ** 2)
+
+
+def eq_biben_gamma(alpha, mass_ratio, epsilon, *, iterations: int = 80) -> np.ndarray:
+    """Root in (0, 1] of the cubic eq:biben, by vectorised bisection.
+
+    eps^2 (1-alpha^2)^2/32 (m1/m2 + m2/m1 + 2)^2 gamma^3 = (1-gamma)^2 (gamma + m1/m2);
+    the right side minus the left is m1/m2 > 0 at gamma = 0 and <= 0 at
+    gamma = 1, so the physical root is bracketed there.
+    """
+    alpha, mass_ratio, epsilon = np.broadcast_arrays(*(np.asarray(v, dtype=float)
+                                                       for v in (alpha, mass_ratio, epsilon)))
+    q = 1.0 / mass_ratio  # m1/m2
+    k = epsilon**2 * (1.0 - alpha**2) ** 2 / 32.0 * (q + mass_ratio + 2.0) ** 2
+
+    def f(g):
+        return (1.0 - g) ** 2 * (g + q) - k * g**3
+
+    lo = np.zeros_like(k)
+    hi = np.ones_like(k)
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        pos = f(mid) > 0
+        lo = np.where(pos, mid, lo)
+        hi = np.where(pos, hi, mid)
+    return np.where(k == 0.0, 1.0, 0.5 * (lo + hi))
+
+
+def _clean(value: float) -> float:
+    """A float rounded to 12 significant digits, so that 0.1*3 and 0.3 are one case."""
+    return float(f"{float(value):.12g}")
+
+
+@dataclass(frozen=True)
+class Case:
+    """One parameter point of the paper: 3D, chi = 1, m1 = sigma1 = n1 = 1."""
+
+    heating: str
+    mass_ratio: float
+    size_ratio: float = 1.0
+    density_ratio: float = 1.0
+    alpha11: float = 1.0
+    alpha22: float = 1.0
+    alpha12: float = 1.0
+
+    def __post_init__(self):
+        if self.heating not in HEATING_NAMES:
+            raise ParameterError(f"heating: unknown mechanism {self.heating!r}")
+        for name in ("mass_ratio", "size_ratio", "density_ratio", "alpha11", "alpha22",
+                     "alpha12"):
+            object.__setattr__(self, name, _clean(getattr(self, name)))
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def mixture(self) -> Mixture:
+        return binary_mixture(self.mass_ratio, self.size_ratio, self.density_ratio,
+                              self.alpha11, self.alpha22, self.alpha12)
+
+    def heating_object(self):
+        return heating_object(self.heating)
+
+    def theory(self) -> float:
+        gamma, _ = theory_gamma(self.heating, self.mass_ratio, self.size_ratio,
+                                self.density_ratio, self.alpha11, self.alpha22, self.alpha12)
+        return float(gamma)
+
+
+PARAM_NAMES = ("mass_ratio", "size_ratio", "density_ratio", "alpha11", "alpha22", "alpha12")
+
+
+@dataclass
+class DSMCValue:
+    """A DSMC result attached to a curve at abscissa ``x``."""
+
+    x: float
+    case: Case
+    gamma: float
+    gamma_err: float
+    record: dict
+
+
+@dataclass
+class Curve:
+    """A theory curve: gamma against ``x`` with the other parameters given by ``params``.
+
+    params : function of the x array returning a dict with any of
+        PARAM_NAMES (arrays or scalars); the missing ones take the Case defaults.
+    dsmc_x : abscissae at which DSMC symbols are wanted.
+    style : matplotlib keyword arguments of the line (and ``marker`` for symbols).
+    """
+
+    name: str
+    label: str
+    heating: str
+    x: np.ndarray
+    params: Callable[[np.ndarray], dict]
+    style: dict = field(default_factory=dict)
+    dsmc_x: tuple = ()
+    dsmc_style: dict = field(default_factory=dict)
+    gamma: np.ndarray | None = None
+    success: np.ndarray | None = None
+    extra: dict = field(default_factory=dict)  # more columns of theory values (same x)
+    dsmc: list = field(default_factory=list)
+
+    def param_arrays(self, x) -> dict:
+        x = np.asarray(x, dtype=float)
+        given = self.params(x)
+        unknown = set(given) - set(PARAM_NAMES)
+        if unknown:
+            raise ValueError(f"curve {self.name}: unknown parameters {sorted(unknown)}")
+        defaults = {"mass_ratio": 1.0, "size_ratio": 1.0, "density_ratio": 1.0,
+                    "alpha11": 1.0, "alpha22": 1.0, "alpha12": 1.0}
+        defaults.update(given)
+        return {k: np.broadcast_to(np.asarray(v, dtype=float), x.shape)
+                for k, v in defaults.items()}
+
+    def compute(self) -> Curve:
+        p = self.param_arrays(self.x)
+        self.gamma, self.success = theory_gamma(self.heating, **p)
+        return self
+
+    def cases(self) -> list[Case]:
+        """The Cases at the DSMC abscissae."""
+        if not self.dsmc_x:
+            return []
+        p = self.param_arrays(np.asarray(self.dsmc_x, dtype=float))
+        return [Case(self.heating, **{k: float(v[i]) for k, v in p.items()})
+                for i in range(len(self.dsmc_x))]
+
+
+@dataclass
+class Experiment:
+    """Experimental points read from the paper's text (not measured data files)."""
+
+    label: str
+    x: tuple
+    y: tuple
+    y_low: tuple | None = None
+    y_high: tuple | None = None
+    note: str = ""
+    style: dict = field(default_factory=dict)
+
+
+@dataclass
+class Band:
+    """A measured range drawn as a vertical bar at ``x`` from ``y_low`` to ``y_high``."""
+
+    label: str
+    x: float
+    y_low: float
+    y_high: float
+    note: str = ""
+    style: dict = field(default_factory=dict)
+
+
+@dataclass
+class Panel:
+    name: str  # "a", "b" or "" for a single panel
+    title: str
+    xlabel: str
+    ylabel: str
+    x_name: str
+    curves: list
+    experiments: list = field(default_factory=list)
+    bands: list = field(default_factory=list)
+    xlim: tuple | None = None
+    ylim: tuple | None = None
+    legend: dict = field(default_factory=dict)
+    annotations: list = field(default_factory=list)  # (x, y, text) in data coordinates
+
+
+@dataclass
+class FigureSpec:
+    number: int
+    slug: str
+    title: str
+    caption: str
+    panels: list
+
+    @property
+    def stem(self) -> str:
+        return f"fig{self.number}_{self.slug}"
+
+    def curves(self):
+        for panel in self.panels:
+            for curve in panel.curves:
+                yield panel, curve
+
+    def compute(self) -> FigureSpec:
+        for _, curve in self.curves():
+            curve.compute()
+        return self
+
+    def cases(self) -> list[Case]:
+        out = []
+        for _, curve in self.curves():
+            out.extend(curve.cases())
+        return out

@@ -1,0 +1,204 @@
+"""DSMC points for the figures: run, cache on disk, in parallel.
+
+A point is a :class:`Case` run with :class:`DSMCSettings` and a seed.  Its
+result is cached as one JSON file named by the SHA-256 of the case, the
+settings, the seed and the granmix version, written atomically as soon as the
+point finishes: an interrupted reproduction loses no finished point, and a
+second run reads every point back instantly.  Points run in worker processes
+(``concurrent.futures.ProcessPoolExecutor``), one point per process at a time.
+
+:func:`run_point` is the module-level function a worker calls; tests may pass
+another ``point_function`` with the same signature.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from collections.abc import Callable, Iterable
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from granmix import __version__
+from granmix.atomic import atomic_write_text
+from granmix.figures.model import Case
+
+__all__ = ["DSMCSettings", "PointResult", "run_point", "point_key", "point_seed",
+           "PointCache", "compute_points", "default_workers"]
+
+
+@dataclass(frozen=True)
+class DSMCSettings:
+    """How long each DSMC point runs (see :func:`granmix.dsmc.simulate`)."""
+
+    particles: int
+    collisions: int
+    burn_in: int | None = None
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class PointResult:
+    case: Case
+    record: dict  # the JSON-ready result (temperature_ratio, temperature_ratio_err, ...)
+    cached: bool
+
+    @property
+    def gamma(self) -> float:
+        return float(self.record["temperature_ratio"])
+
+    @property
+    def gamma_err(self) -> float:
+        return float(self.record["temperature_ratio_err"])
+
+
+def point_seed(case: Case, base_seed: int) -> int:
+    """A seed of its own for each case, derived from the case and ``base_seed``."""
+    text = json.dumps({"case": case.as_dict(), "seed": int(base_seed)}, sort_keys=True)
+    return int.from_bytes(hashlib.sha256(text.encode()).digest()[:4], "little") & 0x7FFFFFFF
+
+
+def point_key(case: Case, settings: DSMCSettings, seed: int, version: str = __version__) -> str:
+    """Cache key: SHA-256 of the case, the settings, the seed and the granmix version."""
+    text = json.dumps({"case": case.as_dict(), "settings": settings.as_dict(),
+                       "seed": int(seed), "granmix": version}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _plain(value):
+    try:
+        import numpy as np
+    except ImportError:  # pragma: no cover
+        np = None
+    if np is not None and isinstance(value, np.ndarray):
+        return value.tolist()
+    if np is not None and isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def run_point(case: Case, settings: DSMCSettings, seed: int) -> dict:
+    """Run one DSMC point with the granmix engine and return a JSON-ready record."""
+    from granmix.dsmc import simulate
+
+    start = time.perf_counter()
+    res = simulate(case.mixture(), case.heating_object(), particles=settings.particles,
+                   collisions=settings.collisions, burn_in=settings.burn_in, seed=seed,
+                   workers=1, progress=False)
+    wall = time.perf_counter() - start
+    return {
+        "temperature_ratio": float(res.temperature_ratio),
+        "temperature_ratio_err": float(res.temperature_ratio_err),
+        "temperatures": _plain(res.temperatures),
+        "temperatures_err": _plain(res.temperatures_err),
+        "a2": _plain(res.a2),
+        "collisions": int(res.collisions),
+        "wall_seconds": float(wall),
+        "engine_wall_seconds": float(res.wall_seconds),
+        "collisions_per_second": float(res.collisions_per_second),
+    }
+
+
+class PointCache:
+    """One JSON file per point under ``root`` (``None``: no cache)."""
+
+    def __init__(self, root):
+        self.root = None if root is None else Path(root)
+
+    def path(self, key: str) -> Path | None:
+        return None if self.root is None else self.root / key[:2] / f"{key}.json"
+
+    def get(self, key: str) -> dict | None:
+        path = self.path(key)
+        if path is None or not path.is_file():
+            return None
+        try:
+            entry = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return None  # unreadable entry: recompute (it is rewritten atomically)
+        if not isinstance(entry, dict) or entry.get("key") != key:
+            return None
+        return entry.get("result")
+
+    def put(self, key: str, case: Case, settings: DSMCSettings, seed: int, record: dict):
+        path = self.path(key)
+        if path is None:
+            return
+        entry = {"key": key, "granmix": __version__, "case": case.as_dict(),
+                 "settings": settings.as_dict(), "seed": seed, "result": record}
+        atomic_write_text(path, json.dumps(entry, indent=1, sort_keys=True))
+
+
+def default_workers() -> int:
+    """The cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def compute_points(cases: Iterable[Case], settings: DSMCSettings, *, base_seed: int = 2002,
+                   cache_dir=None, workers: int | None = None, fresh: bool = False,
+                   point_function: Callable = run_point,
+                   progress: Callable[[PointResult], None] | None = None) -> dict:
+    """DSMC results for every distinct case, as ``{case: PointResult}``.
+
+    Cached points are read back (unless ``fresh``); the others run on
+    ``workers`` processes (default: the available cores; 1 runs them in this
+    process), each result cached as soon as it arrives.  ``progress`` is
+    called with every result (cached ones included).  On an interruption the
+    pending points are cancelled and the exception propagates; finished ones
+    are already on disk.
+    """
+    cache = PointCache(cache_dir)
+    unique = list(dict.fromkeys(cases))
+    results: dict[Case, PointResult] = {}
+    todo = []
+    for case in unique:
+        seed = point_seed(case, base_seed)
+        key = point_key(case, settings, seed)
+        record = None if fresh else cache.get(key)
+        if record is not None:
+            results[case] = PointResult(case, record, cached=True)
+            if progress:
+                progress(results[case])
+        else:
+            todo.append((case, seed, key))
+
+    def finish(case, seed, key, record):
+        record = {**_plain(record), "particles": settings.particles,
+                  "collisions_per_particle": settings.collisions, "seed": seed, "key": key}
+        cache.put(key, case, settings, seed, record)
+        results[case] = PointResult(case, record, cached=False)
+        if progress:
+            progress(results[case])
+
+    workers = default_workers() if workers is None else max(1, int(workers))
+    if todo and (workers == 1 or len(todo) == 1):
+        for case, seed, key in todo:
+            finish(case, seed, key, point_function(case, settings, seed))
+    elif todo:
+        pool = ProcessPoolExecutor(max_workers=min(workers, len(todo)))
+        pending = {}
+        try:
+            for case, seed, key in todo:
+                pending[pool.submit(point_function, case, settings, seed)] = (case, seed, key)
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    case, seed, key = pending.pop(fut)
+                    finish(case, seed, key, fut.result())
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown(wait=True)
+    return {case: results[case] for case in unique}
