@@ -1,0 +1,247 @@
+"""The grid of a sweep: coordinates, mixtures and heatings of its points.
+
+Points are numbered by their flat index in C order over the axes, in the
+order the spec lists them.  :func:`point_inputs` turns a point's parameters
+into plain data (lists and numbers) from which :func:`build_point` makes the
+:class:`Mixture` and heating, in the parent process or on a remote worker.
+Theory points are grouped by the parameters that cannot be batched (dim,
+chi, the heating and its options, whether a packing fraction is given) and
+each group is solved in one vectorised :func:`steady_state` call.
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+
+from granmix.heating import heating_from_name
+from granmix.mixture import Mixture, ParameterError
+from granmix.sweep.spec import HEATING_OPTIONS, SweepSpec
+
+__all__ = ["Grid", "point_inputs", "build_point", "build_heating"]
+
+_SPECIES = re.compile(r"^(mass|diameter|density)([1-9][0-9]*)$")
+_PAIR = re.compile(r"^alpha([1-9])([1-9])$")
+
+
+def point_inputs(params: dict, n_species: int) -> dict:
+    """Plain description of one point from its spec parameters.
+
+    Returns {"mass", "diameter", "density": lists, "alpha": N x N nested list,
+    "dim", "chi", "packing" (or None), "heating": {"name", "options"}}, with
+    the heating options named as the heating classes take them (species
+    0-based).
+    """
+    n = n_species
+    p = params
+    mass = [float(x) for x in p.get("mass", [1.0] * n)]
+    diameter = [float(x) for x in p.get("diameter", [1.0] * n)]
+    density = [float(x) for x in p.get("density", [1.0] * n)]
+    dim = int(p.get("dim", 3))
+    if "size_ratio" in p:
+        diameter[1] = diameter[0] * p["size_ratio"]
+    if "density_ratio" in p:
+        density[1] = density[0] * p["density_ratio"]
+    if "mass_ratio" in p:
+        mass[1] = mass[0] * p["mass_ratio"]
+    alpha = np.full((n, n), float(p.get("alpha", 1.0)))
+    for key, value in p.items():
+        m = _SPECIES.match(key)
+        if m:
+            {"mass": mass, "diameter": diameter, "density": density}[m.group(1)][
+                int(m.group(2)) - 1] = float(value)
+        m = _PAIR.match(key)
+        if m:
+            i, j = int(m.group(1)) - 1, int(m.group(2)) - 1
+            alpha[i, j] = alpha[j, i] = float(value)
+    if "material_density_ratio" in p:
+        mass[1] = mass[0] * p["material_density_ratio"] * (diameter[1] / diameter[0]) ** dim
+    name = p.get("heating", "white-noise")
+    options = {}
+    for opt in HEATING_OPTIONS[name]:
+        if opt == "noise":
+            options["strength"] = float(p.get("noise", 1.0))
+        elif opt == "temperature":
+            options["temperature"] = float(p.get("temperature", 1.0))
+        elif opt == "bath":
+            options["bath"] = int(p.get("bath", 2)) - 1
+        elif opt == "tracer":
+            options["tracer"] = int(p.get("tracer", 1)) - 1
+        elif opt == "power":
+            options["power"] = [float(x) for x in p["power"]]
+    packing = p.get("packing")
+    return {"mass": mass, "diameter": diameter, "density": density, "alpha": alpha.tolist(),
+            "dim": dim, "chi": p.get("chi", "boltzmann"),
+            "packing": None if packing is None else float(packing),
+            "heating": {"name": name, "options": options}}
+
+
+def build_heating(heating: dict):
+    """The heating object of :func:`point_inputs`' ``"heating"`` entry."""
+    return heating_from_name(heating["name"], **heating["options"])
+
+
+def build_point(inputs: dict):
+    """(Mixture, heating) of one point described by :func:`point_inputs`."""
+    mixture = Mixture.create(inputs["mass"], inputs["diameter"], inputs["density"],
+                             np.asarray(inputs["alpha"], dtype=float), dim=inputs["dim"],
+                             correlation=inputs["chi"], packing=inputs["packing"])
+    return mixture, build_heating(inputs["heating"])
+
+
+#: ParameterError prefix -> spec keys that may have set it (first present wins)
+_BLAME = {
+    "mass": ("mass_ratio", "material_density_ratio", "mass"),
+    "diameter": ("size_ratio", "diameter"),
+    "density": ("density_ratio", "density", "packing"),
+    "packing": ("packing", "chi", "dim"),
+    "alpha": ("alpha",),
+    "chi": ("chi", "dim", "packing"),
+    "dim": ("dim",),
+    "heating": ("heating",),
+    "bath": ("bath", "heating"),
+    "tracer": ("tracer", "heating"),
+    "power": ("power", "heating"),
+    "noise": ("noise",),
+    "temperature": ("temperature",),
+    "method": ("method",),
+}
+
+
+class Grid:
+    """The points of a :class:`SweepSpec`."""
+
+    def __init__(self, spec: SweepSpec):
+        self.spec = spec
+        self.n_species = spec.n_species
+
+    @property
+    def shape(self):
+        return self.spec.shape
+
+    def coords(self, index: int) -> dict:
+        """{axis: value} of point ``index``."""
+        where = np.unravel_index(int(index), self.shape) if self.shape else ()
+        return {a.name: a.values[int(i)] for a, i in zip(self.spec.axes, where)}
+
+    def params(self, index: int) -> dict:
+        p = dict(self.spec.fixed)
+        p.update(self.coords(index))
+        return p
+
+    def inputs(self, index: int) -> dict:
+        return point_inputs(self.params(index), self.n_species)
+
+    def point(self, index: int):
+        """(Mixture, heating) of point ``index``."""
+        return build_point(self.inputs(index))
+
+    # -------------------------------------------------------------- theory
+    def groups(self):
+        """[(inputs of the first point, flat indices, batched Mixture, heating)]."""
+        buckets: dict = {}
+        for index in range(self.spec.n_points):
+            inp = self.inputs(index)
+            h = inp["heating"]
+            key = (inp["dim"], inp["chi"], inp["packing"] is None, h["name"],
+                   repr(sorted(h["options"].items())))
+            buckets.setdefault(key, []).append((index, inp))
+        out = []
+        for members in buckets.values():
+            indices = np.array([i for i, _ in members], dtype=np.int64)
+            inps = [inp for _, inp in members]
+            first = inps[0]
+            try:
+                packing = (None if first["packing"] is None
+                           else np.array([x["packing"] for x in inps]))
+                mixture = Mixture.create(np.array([x["mass"] for x in inps]),
+                                         np.array([x["diameter"] for x in inps]),
+                                         np.array([x["density"] for x in inps]),
+                                         np.array([x["alpha"] for x in inps]),
+                                         dim=first["dim"], correlation=first["chi"],
+                                         packing=packing)
+                heating = build_heating(first["heating"])
+            except ParameterError as exc:
+                raise self.blame(exc) from None
+            out.append((first, indices, mixture, heating))
+        return out
+
+    def blame(self, exc: ParameterError):
+        """Turn a ParameterError of the library into a spec error at the right line."""
+        text = str(exc)
+        param, sep, rest = text.partition(":")
+        if not sep:
+            return self.spec.error("spec", text)
+        candidates = list(_BLAME.get(param.strip(), ()))
+        keys = list(self.spec.origins)
+        if param.strip() in ("mass", "diameter", "density"):
+            candidates += [k for k in keys if k.startswith(param.strip())]
+        if param.strip() == "alpha":
+            candidates += [k for k in keys if _PAIR.match(k)]
+        for key in candidates:
+            if key in self.spec.origins:
+                return self.spec.error(key, f"{param.strip()}:{rest}" if key != param.strip()
+                                       else rest.strip())
+        return self.spec.error(param.strip(), rest.strip(), path=("mixture",))
+
+    def validate(self) -> None:
+        """Build every point's mixture and heating (raises a located SpecError)."""
+        for first, _, mixture, heating in self.groups():
+            from granmix.theory.steady import _check
+
+            try:
+                _check(mixture, heating)
+            except ParameterError as exc:
+                raise self.blame(exc) from None
+
+    def theory(self) -> dict:
+        """Solve the theory at every point: arrays over the grid (flat, then reshaped)."""
+        from granmix.theory import steady_state
+
+        size, n = self.spec.n_points, self.n_species
+        ratio = np.full(size, np.nan)
+        temps = np.full((size, n), np.nan)
+        zeta = np.full((size, n), np.nan)
+        ok = np.zeros(size, dtype=bool)
+        for _, indices, mixture, heating in self.groups():
+            try:
+                res = steady_state(mixture, heating, method=self.spec.method)
+            except ParameterError as exc:
+                raise self.blame(exc) from None
+            ratio[indices] = np.asarray(res.temperature_ratio).reshape(-1)
+            temps[indices] = np.asarray(res.temperatures).reshape(-1, n)
+            zeta[indices] = np.asarray(res.cooling_rates).reshape(-1, n)
+            ok[indices] = np.asarray(res.success).reshape(-1)
+        shape = self.shape
+        return {"temperature_ratio": ratio.reshape(shape), "temperatures": temps.reshape(shape + (n,)),
+                "cooling_rates": zeta.reshape(shape + (n,)), "theory_success": ok.reshape(shape)}
+
+    # ---------------------------------------------------------------- DSMC
+    def dsmc_indices(self) -> np.ndarray:
+        """Flat indices of the points DSMC runs at (sorted)."""
+        dsmc = self.spec.dsmc
+        if dsmc is None:
+            return np.zeros(0, dtype=np.int64)
+        axes = self.spec.axes
+        if dsmc.every is None and not dsmc.points:
+            return np.arange(self.spec.n_points, dtype=np.int64)
+        mask = np.zeros(self.shape, dtype=bool)
+        if dsmc.every is not None:
+            mask[np.ix_(*[np.arange(0, len(a), dsmc.every.get(a.name, 1)) for a in axes])] = True
+        for chosen in dsmc.points:
+            sel = []
+            for a in axes:
+                if a.name in chosen:
+                    v = chosen[a.name]
+                    sel.append(np.array([i for i, w in enumerate(a.values) if _same(v, w)]))
+                else:
+                    sel.append(np.arange(len(a)))
+            mask[np.ix_(*sel)] = True
+        return np.flatnonzero(mask).astype(np.int64)
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, str) or isinstance(b, str):
+        return a == b
+    return bool(np.isclose(a, b, rtol=1e-12, atol=1e-15))
