@@ -48,10 +48,12 @@ def draw(spec: FigureSpec) -> Figure:
             else:
                 ax.errorbar(x, y, label=exp.label, **style)
         for band in panel.bands:
-            ax.plot([band.x, band.x], [band.y_low, band.y_high], label=band.label,
-                    solid_capstyle="butt", **band.style)
+            mid, half = 0.5 * (band.y_low + band.y_high), 0.5 * (band.y_high - band.y_low)
+            ax.errorbar([band.x], [mid], yerr=[half], fmt="none", label=band.label,
+                        **band.style)
         for x, y, text in panel.annotations:
-            ax.text(x, y, text, fontsize=8)
+            ax.text(x, y, text, fontsize=8,
+                    bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8, "pad": 1})
         ax.set_xlabel(panel.xlabel)
         ax.set_ylabel(panel.ylabel)
         if panel.title:

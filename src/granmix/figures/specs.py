@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from granmix.figures.model import Band, Curve, Experiment, FigureSpec, Panel
+from granmix.figures.model import Band, Curve, Experiment, FigureSpec, Panel, theory_gamma
 
 __all__ = ["FIGURES", "build_figures", "GAMMA_LABEL", "FEITOSA_MENON", "WILDMAN_PARKER"]
 
@@ -41,7 +41,7 @@ FEITOSA_MENON = Experiment(
 WILDMAN_PARKER = Band(
     label="Wildman & Parker (3D exp.)", x=1.25, y_low=0.75, y_high=0.80,
     note="read from the paper's text: glass, sigma2/sigma1 = 1.25, gamma in 0.75-0.8",
-    style={"color": "0.0", "linewidth": 4, "alpha": 0.6},
+    style={"color": "0.0", "elinewidth": 2.5, "capsize": 5, "capthick": 1.5},
 )
 
 
@@ -69,7 +69,7 @@ def figure1(quick: bool = False) -> FigureSpec:
             dsmc_x=_dsmc(quick, full_x, (0.25,) if k == 2 else ()),
             dsmc_style={"marker": MARKERS[k], "color": GREYS[k]}))
     panel_b = []
-    for k, (q, text) in enumerate(((0.25, "1/4"), (1.0, "1"), (4.0, "4"))):
+    for k, (q, text) in enumerate(((0.125, "1/8"), (0.5, "1/2"), (2.0, "2"))):
         panel_b.append(Curve(
             name=f"m1/m2={q:g} eps=1", label=rf"$m_1/m_2 = {text}$",
             heating="elastic-bath", x=alpha,
@@ -86,8 +86,9 @@ def figure1(quick: bool = False) -> FigureSpec:
          "has alpha11 = alpha; 3D, chi = 1, equal sizes so epsilon = n1/n2. Lines: eq:biben "
          "(identical to the full energy balance); symbols: granmix DSMC, which takes the place "
          "of the Boltzmann-equation solution of Biben et al."),
-        [Panel("a", r"(a) $m_1 = m_2$", curves=panel_a, legend={"loc": "lower right"}, **common),
-         Panel("b", r"(b) $\epsilon = 1$", curves=panel_b, legend={"loc": "lower right"},
+        [Panel("a", r"(a) $m_1 = m_2$", curves=panel_a, legend={"loc": "center left"},
+               **common),
+         Panel("b", r"(b) $\epsilon = 1$", curves=panel_b, legend={"loc": "upper left"},
                **common)])
 
 
@@ -108,8 +109,9 @@ def figure2(quick: bool = False) -> FigureSpec:
                 dsmc_x=_dsmc(quick, full_x, (0.5,) if (mass == 3.0 and n2 == 1.0) else ()),
                 dsmc_style={"marker": marker, "color": GREYS[g],
                             "markerfacecolor": "white" if marker != "+" else GREYS[g]}))
-    notes = [(0.52, 0.86, r"$m_2/m_1 = 2$"), (0.52, 0.71, r"$m_2/m_1 = 3$"),
-             (0.52, 0.49, r"$m_2/m_1 = 5$")]
+    # label each group of three curves just above its top curve, at the left
+    notes = [(0.02, float(theory_gamma("white-noise", mass, 1.0, 3.0, 0.03, 0.03, 0.03)[0]) + 0.03,
+              rf"$m_2/m_1 = {mass:g}$") for mass in (2.0, 3.0, 5.0)]
     return FigureSpec(
         2, "equal_alpha",
         "Equal restitution coefficients and sizes: theory (lines) and DSMC (symbols)",
@@ -117,7 +119,7 @@ def figure2(quick: bool = False) -> FigureSpec:
          "Top three curves m2/m1 = 2, middle three 3, bottom three 5; n2/n1 = 3 (squares, "
          "dashed), 1 (pluses, continuous), 1/3 (circles, dot-dashed)."),
         [Panel("", "", xlabel=ALPHA_LABEL, ylabel=GAMMA_LABEL, x_name="alpha", curves=curves,
-               xlim=(0.0, 1.0), legend={"loc": "lower right", "title": "theory / DSMC"},
+               xlim=(0.0, 1.0), legend={"loc": "lower right"},
                annotations=notes)])
 
 
