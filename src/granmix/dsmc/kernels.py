@@ -87,10 +87,9 @@ _ZIG_RIGHT = 3.442619855899
 
 
 @njit(cache=True)
-def _normal(s0, s1, s2, s3, zx, zr):
-    """Standard normal by the ziggurat method (Marsaglia-Tsang layers, Doornik's form)."""
+def _normal_slow(r, s0, s1, s2, s3, zx, zr):
+    """Ziggurat rejection branches (about 1.2 % of draws), from draw ``r``."""
     while True:
-        r, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
         u = 2.0 * _unit(r) - 1.0
         i = int(r & _U127)
         if abs(u) < zr[i]:
@@ -113,6 +112,19 @@ def _normal(s0, s1, s2, s3, zx, zr):
         r, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
         if f1 + _unit(r) * (f0 - f1) < 1.0:
             return x, s0, s1, s2, s3
+        r, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+
+
+@njit(cache=True)
+def _normal(s0, s1, s2, s3, zx, zr):
+    """Standard normal by the ziggurat method (Marsaglia-Tsang layers, Doornik's
+    form): one 64-bit draw gives the layer (low 7 bits) and the abscissa (top 53)."""
+    r, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+    u = 2.0 * _unit(r) - 1.0
+    i = int(r & _U127)
+    if abs(u) < zr[i]:
+        return u * zx[i], s0, s1, s2, s3
+    return _normal_slow(r, s0, s1, s2, s3, zx, zr)
 
 
 @njit(cache=True)
@@ -121,8 +133,14 @@ def normals(rng, n, zx, zr):
     s0, s1, s2, s3 = rng[0], rng[1], rng[2], rng[3]
     out = np.empty(n)
     for k in range(n):
-        z, s0, s1, s2, s3 = _normal(s0, s1, s2, s3, zx, zr)
-        out[k] = z
+        r, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+        u = 2.0 * _unit(r) - 1.0
+        i = int(r & _U127)
+        if abs(u) < zr[i]:
+            out[k] = u * zx[i]
+        else:
+            z, s0, s1, s2, s3 = _normal_slow(r, s0, s1, s2, s3, zx, zr)
+            out[k] = z
     rng[0], rng[1], rng[2], rng[3] = s0, s1, s2, s3
     return out
 
@@ -385,7 +403,29 @@ def run_steps(v, start, mass, rng, vmax2, temps, clock, counts, tally, hist,
                 if y * y >= g2:
                     continue
                 # accepted
-                s0, s1, s2, s3 = _delta(g, g2, dim, buf, s0, s1, s2, s3, zx, zr)
+                if dim == 3:
+                    while True:
+                        rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                        da = 2.0 * _unit(rr) - 1.0
+                        rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                        db = 2.0 * _unit(rr) - 1.0
+                        dq = da * da + db * db
+                        if dq < 1.0:
+                            break
+                    dh = 2.0 * math.sqrt(1.0 - dq)
+                    gn = math.sqrt(g2)
+                    buf[0] = 0.5 * (g[0] - gn * da * dh)
+                    buf[1] = 0.5 * (g[1] - gn * db * dh)
+                    buf[2] = 0.5 * (g[2] - gn * (1.0 - 2.0 * dq))
+                elif dim == 2:
+                    rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                    ds = 2.0 * _unit(rr) - 1.0
+                    dc2 = 1.0 - ds * ds
+                    dcs = ds * math.sqrt(dc2)
+                    buf[0] = dc2 * g[0] - dcs * g[1]
+                    buf[1] = dc2 * g[1] + dcs * g[0]
+                else:
+                    s0, s1, s2, s3 = _delta(g, g2, dim, buf, s0, s1, s2, s3, zx, zr)
                 a = ap[k]
                 b = aq[k]
                 wp = 0.0
@@ -416,7 +456,14 @@ def run_steps(v, start, mass, rng, vmax2, temps, clock, counts, tally, hist,
             amp = math.sqrt(xi2 * dt)
             for p in range(v.shape[0]):
                 for c in range(dim):
-                    z, s0, s1, s2, s3 = _normal(s0, s1, s2, s3, zx, zr)
+                    # ziggurat fast path written out (a call costs ~10x the draw)
+                    rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                    u = 2.0 * _unit(rr) - 1.0
+                    li = int(rr & _U127)
+                    if abs(u) < zr[li]:
+                        z = u * zx[li]
+                    else:
+                        z, s0, s1, s2, s3 = _normal_slow(rr, s0, s1, s2, s3, zx, zr)
                     v[p, c] += amp * z
         elif mode == 3:
             b0 = start[bath]
@@ -424,7 +471,13 @@ def run_steps(v, start, mass, rng, vmax2, temps, clock, counts, tally, hist,
             sd = math.sqrt(t_bath / mass[bath])
             for p in range(b0, b1):
                 for c in range(dim):
-                    z, s0, s1, s2, s3 = _normal(s0, s1, s2, s3, zx, zr)
+                    rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                    u = 2.0 * _unit(rr) - 1.0
+                    li = int(rr & _U127)
+                    if abs(u) < zr[li]:
+                        z = u * zx[li]
+                    else:
+                        z, s0, s1, s2, s3 = _normal_slow(rr, s0, s1, s2, s3, zx, zr)
                     v[p, c] = sd * z
         if mode == 3:
             for c in range(dim):
