@@ -18,6 +18,8 @@ from granmix.mixture import ParameterError
 COMMANDS = {
     "ratio": "granmix.cli.ratio:ratio",
     "reproduce": "granmix.cli.reproduce:reproduce",
+    "sweep": "granmix.cli.sweep:sweep",
+    "plot": "granmix.cli.plot:plot",
 }
 
 

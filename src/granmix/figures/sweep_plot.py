@@ -1,0 +1,175 @@
+"""Plots of sweep results: gamma against one axis, one curve per value of another.
+
+Theory values are lines, DSMC values symbols with error bars in the same
+colour.  Axes other than ``x`` and ``hue`` are held at one value each:
+given with ``select`` or, by default, their first value (named in the title).
+Drawn on an Agg canvas without pyplot, so it works on headless machines.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from granmix.mixture import ParameterError
+
+__all__ = ["plot_sweep", "save_sweep_plot", "select_values", "LABELS"]
+
+#: axis labels of the spec keys
+LABELS = {
+    "mass_ratio": "$m_2/m_1$", "size_ratio": r"$\sigma_2/\sigma_1$",
+    "density_ratio": "$n_2/n_1$", "material_density_ratio": r"$\rho_2/\rho_1$",
+    "alpha": r"$\alpha$", "alpha11": r"$\alpha_{11}$", "alpha22": r"$\alpha_{22}$",
+    "alpha12": r"$\alpha_{12}$", "packing": r"$\phi$", "dim": "$d$", "noise": r"$\xi_0^2$",
+    "temperature": "$T$", "heating": "heating", "chi": r"$\chi$ model",
+}
+
+
+def _axes_of(ds) -> list[str]:
+    names = [d for d in ds.attrs.get("axes", "").split() if d]
+    return names or [d for d in ds.dims if d not in ("species", "partner")]
+
+
+def _match(ds, name, value):
+    """The coordinate value of axis ``name`` equal to ``value`` (a string from the CLI or a value)."""
+    coord = ds[name].values
+    if coord.dtype.kind in "OUS":
+        hits = [v for v in coord if str(v) == str(value)]
+    else:
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            raise ParameterError(f"sel: {name} = {value!r} is not a number") from None
+        hits = [v for v in coord if np.isclose(v, number, rtol=1e-9, atol=1e-12)]
+    if not hits:
+        shown = ", ".join(f"{v:g}" if coord.dtype.kind == "f" else str(v) for v in coord)
+        raise ParameterError(f"sel: {name} = {value} is not a value of the axis ({shown})")
+    return hits[0]
+
+
+def select_values(ds, x, hue=None, select=None):
+    """Check the axes and pick one value of every other axis.
+
+    Returns (sub-dataset with dims x [and hue], {axis: value held fixed}).
+    """
+    axes = _axes_of(ds)
+    select = dict(select or {})
+    if x not in axes:
+        raise ParameterError(f"x: {x!r} is not an axis of this sweep (axes: {', '.join(axes)})")
+    if hue is not None:
+        if hue not in axes:
+            raise ParameterError(
+                f"hue: {hue!r} is not an axis of this sweep (axes: {', '.join(axes)})")
+        if hue == x:
+            raise ParameterError("hue: must be another axis than x")
+    for name in select:
+        if name not in axes:
+            raise ParameterError(f"sel: {name!r} is not an axis of this sweep "
+                                 f"(axes: {', '.join(axes)})")
+        if name in (x, hue):
+            raise ParameterError(f"sel: {name!r} is already plotted as x or hue")
+    fixed = {}
+    for name in axes:
+        if name in (x, hue):
+            continue
+        fixed[name] = _match(ds, name, select[name]) if name in select else ds[name].values[0]
+    sub = ds.sel(fixed) if fixed else ds
+    return sub, fixed
+
+
+def _fmt(value) -> str:
+    if isinstance(value, (float, np.floating)):
+        return f"{float(value):.4g}"
+    return str(value)
+
+
+def plot_sweep(ds, x: str, hue: str | None = None, *, select=None, logx: bool | None = None,
+               title: str | None = None, theory: bool = True, dsmc: bool = True) -> Figure:
+    """gamma = T1/T2 against axis ``x``, one curve per value of axis ``hue``.
+
+    Parameters
+    ----------
+    ds : a sweep Dataset (:func:`granmix.sweep.run_sweep` / :func:`open_results`).
+    x, hue : axis names of the sweep.
+    select : {axis: value} for the other axes (default: their first value).
+    logx : logarithmic x axis (default: when the axis was a ``log`` range).
+    theory, dsmc : draw the theory lines / the DSMC symbols, where present.
+    """
+    sub, fixed = select_values(ds, x, hue, select)
+    fig = Figure(figsize=(5.2, 3.9), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    xs = sub[x].values
+    categorical = xs.dtype.kind in "OUS"
+    pos = np.arange(len(xs)) if categorical else xs.astype(float)
+    hues = list(sub[hue].values) if hue is not None else [None]
+    colors = [f"C{i % 10}" for i in range(len(hues))]
+    has_theory = theory and "temperature_ratio" in sub
+    has_dsmc = dsmc and "dsmc_temperature_ratio" in sub
+    if not (has_theory or has_dsmc):
+        raise ParameterError("results: the file holds neither theory nor DSMC temperature ratios")
+    for value, color in zip(hues, colors):
+        point = sub.sel({hue: value}) if hue is not None else sub
+        label = f"{LABELS.get(hue, hue)} = {_fmt(value)}" if hue is not None else None
+        if has_theory:
+            y = point["temperature_ratio"].values.astype(float)
+            if "theory_success" in point:
+                y = np.where(point["theory_success"].values.astype(bool), y, np.nan)
+            ax.plot(pos, y, color=color, linewidth=1.4, label=label,
+                    marker="." if categorical or len(pos) == 1 else None)
+            label = None
+        if has_dsmc:
+            done = point["dsmc_done"].values.astype(bool)
+            if done.any():
+                ax.errorbar(pos[done], point["dsmc_temperature_ratio"].values[done],
+                            yerr=point["dsmc_temperature_ratio_err"].values[done],
+                            color=color, linestyle="none", marker="o", markersize=4.5,
+                            markerfacecolor="none", capsize=2.5, elinewidth=0.9, label=label)
+    if categorical:
+        ax.set_xticks(pos, [str(v) for v in xs])
+    if logx is None:
+        logx = (not categorical and sub[x].attrs.get("scale") == "log")
+    if logx:
+        if categorical or np.any(pos <= 0):
+            raise ParameterError(f"logx: the values of {x} are not all > 0")
+        ax.set_xscale("log")
+    ax.set_xlabel(LABELS.get(x, x))
+    ax.set_ylabel(r"$\gamma = T_1/T_2$")
+    parts = [f"{LABELS.get(k, k)} = {_fmt(v)}" for k, v in fixed.items()]
+    if title is None:
+        title = ds.attrs.get("title", "")
+    text = "\n".join(t for t in (title, ", ".join(parts)) if t)
+    if text:
+        ax.set_title(text, fontsize=9)
+    ax.grid(True, color="0.88", linewidth=0.6)
+    if hue is not None or (has_theory and has_dsmc):
+        handles, labels = ax.get_legend_handles_labels()
+        note = []
+        if has_theory and has_dsmc and sub["dsmc_done"].values.any():
+            from matplotlib.lines import Line2D
+
+            note = [(Line2D([], [], linestyle="none"), "lines: theory, symbols: DSMC")]
+        if handles or note:
+            ax.legend([h for h, _ in note] + handles, [t for _, t in note] + labels,
+                      fontsize=8, frameon=False)
+    return fig
+
+
+def save_sweep_plot(ds, out, x: str, hue: str | None = None, **kwargs) -> Path:
+    """Draw with :func:`plot_sweep` and write ``out`` (.png at 150 dpi, .pdf or .svg)."""
+    out = Path(out)
+    suffix = out.suffix.lower()
+    if suffix not in (".png", ".pdf", ".svg"):
+        raise ParameterError(f"out: {out.name}: give a .png, .pdf or .svg file name")
+    fig = plot_sweep(ds, x, hue, **kwargs)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if suffix == ".png":
+        fig.savefig(out, dpi=150, metadata={"Software": None})
+    elif suffix == ".pdf":
+        fig.savefig(out, metadata={"CreationDate": None, "Producer": None, "Creator": None})
+    else:
+        fig.savefig(out, metadata={"Date": None, "Creator": None})
+    return out
