@@ -41,8 +41,8 @@ DEFAULT_OUT = "reproduce-out"
 DEFAULT_CACHE = ".granmix-cache"
 
 #: DSMC run length per point: ``collisions`` per particle after the burn-in.
-QUICK_DSMC = DSMCSettings(particles=2000, collisions=30)
-FULL_DSMC = DSMCSettings(particles=20000, collisions=400)
+QUICK_DSMC = DSMCSettings(particles=2000, collisions=30, burn_in=10)
+FULL_DSMC = DSMCSettings(particles=50000, collisions=200)
 
 
 def default_cache_dir() -> Path:

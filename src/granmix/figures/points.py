@@ -22,6 +22,8 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import numpy as np
+
 from granmix import __version__
 from granmix.atomic import atomic_write_text
 from granmix.figures.model import Case
@@ -71,13 +73,9 @@ def point_key(case: Case, settings: DSMCSettings, seed: int, version: str = __ve
 
 
 def _plain(value):
-    try:
-        import numpy as np
-    except ImportError:  # pragma: no cover
-        np = None
-    if np is not None and isinstance(value, np.ndarray):
+    if isinstance(value, np.ndarray):
         return value.tolist()
-    if np is not None and isinstance(value, np.generic):
+    if isinstance(value, np.generic):
         return value.item()
     if isinstance(value, dict):
         return {k: _plain(v) for k, v in value.items()}
@@ -95,13 +93,18 @@ def run_point(case: Case, settings: DSMCSettings, seed: int) -> dict:
                    collisions=settings.collisions, burn_in=settings.burn_in, seed=seed,
                    workers=1, progress=False)
     wall = time.perf_counter() - start
+    pairs = np.asarray(res.collisions, dtype=float)  # (N, N), an i-j count at [i,j] and [j,i]
     return {
         "temperature_ratio": float(res.temperature_ratio),
         "temperature_ratio_err": float(res.temperature_ratio_err),
         "temperatures": _plain(res.temperatures),
         "temperatures_err": _plain(res.temperatures_err),
         "a2": _plain(res.a2),
-        "collisions": int(res.collisions),
+        "a2_err": _plain(getattr(res, "a2_err", None)),
+        "collisions": int(round((pairs.sum() + np.trace(pairs)) / 2)),
+        "collisions_by_pair": _plain(pairs),
+        "collisions_per_particle_measured": float(getattr(res, "collisions_per_particle",
+                                                          float("nan"))),
         "wall_seconds": float(wall),
         "engine_wall_seconds": float(res.wall_seconds),
         "collisions_per_second": float(res.collisions_per_second),
