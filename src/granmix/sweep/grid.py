@@ -21,6 +21,9 @@ from granmix.sweep.spec import HEATING_OPTIONS, SweepSpec
 
 __all__ = ["Grid", "point_inputs", "build_point", "build_heating"]
 
+#: heatings the DSMC engine runs (granmix.dsmc.simulate)
+DSMC_HEATINGS = ("white-noise", "free-cooling", "elastic-bath")
+
 _SPECIES = re.compile(r"^(mass|diameter|density)([1-9][0-9]*)$")
 _PAIR = re.compile(r"^alpha([1-9])([1-9])$")
 
@@ -187,13 +190,26 @@ class Grid:
 
     def validate(self) -> None:
         """Build every point's mixture and heating (raises a located SpecError)."""
-        for first, _, mixture, heating in self.groups():
-            from granmix.theory.steady import _check
+        from granmix.theory.steady import _check
 
+        for first, _, mixture, heating in self.groups():
             try:
                 _check(mixture, heating)
             except ParameterError as exc:
                 raise self.blame(exc) from None
+        seen = set()
+        for index in self.dsmc_indices():
+            inp = self.inputs(int(index))
+            key = (inp["heating"]["name"], inp["dim"])
+            if key in seen:
+                continue
+            seen.add(key)
+            if key[0] not in DSMC_HEATINGS:
+                raise self.spec.error(
+                    "heating", f"DSMC runs the {', '.join(DSMC_HEATINGS)} heatings, not "
+                               f"{key[0]!r}: leave those points to the theory (compute.dsmc.points)")
+            if key[1] < 2:
+                raise self.spec.error("dim", "DSMC needs dim >= 2")
 
     def theory(self) -> dict:
         """Solve the theory at every point: arrays over the grid (flat, then reshaped)."""
