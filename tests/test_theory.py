@@ -295,3 +295,24 @@ def test_bad_inputs_name_the_parameter():
         steady_state(Mixture.binary(1.0), ElasticBath(bath=2))
     with pytest.raises(ParameterError, match="^method:"):
         steady_state(Mixture.binary(1.0), WN, method="magic")
+
+
+def test_many_species_extreme_parameters_solve_and_balance():
+    """N species with masses spread over 1e-4..1e4: success, and the balance holds."""
+    rng = np.random.default_rng(7)
+    for _ in range(6):
+        n = int(rng.integers(3, 6))
+        m = 10 ** rng.uniform(-4, 4, n)
+        a = rng.uniform(0, 1, (n, n))
+        mix = Mixture.create(m, 10 ** rng.uniform(-0.5, 0.5, n), 10 ** rng.uniform(-2, 2, n),
+                             (a + a.T) / 2)
+        wn = steady_state(mix, WN)
+        assert wn.success, wn.message
+        assert np.allclose(collisional_loss(mix, wn.temperatures), mix.mass, rtol=1e-8)
+        fc = steady_state(mix, FreeCooling())
+        assert fc.success, fc.message
+        assert np.allclose(fc.cooling_rates, fc.cooling_rates[0], rtol=1e-8)
+        bath = steady_state(mix, ElasticBath(bath=0))
+        assert bath.success, bath.message
+        assert np.allclose(collisional_loss(mix, bath.temperatures)[1:], 0,
+                           atol=1e-8 * np.abs(collisional_loss(mix, bath.temperatures)).max())

@@ -342,7 +342,12 @@ def _solve_hybrid(mixture: Mixture, heating, *, xtol=1e-14) -> SteadyState:
 
 def _hybrid_point(mixture, heating, xtol):
     """One point, N species: returns (T, zeta, success, message, nfev)."""
-    from granmix.theory.transient import relax
+    with np.errstate(all="ignore"):
+        return _hybrid_point_unguarded(mixture, heating, xtol)
+
+
+def _hybrid_point_unguarded(mixture, heating, xtol):
+    from granmix.theory.transient import relax_to_steady
 
     n = mixture.n_species
     partner = _partner_density(mixture, heating)
@@ -369,6 +374,11 @@ def _hybrid_point(mixture, heating, xtol):
         source = energy_input(heating, mixture, T)
         return ((source - loss) / scale)[free]
 
+    def converged(u):
+        r = residual(u)
+        return bool(np.all(np.isfinite(u)) and np.all(np.isfinite(r))
+                    and np.max(np.abs(r)) < 1e-10)
+
     # initial guess: equal temperatures at the scale where injection balances loss
     if isinstance(heating, (WhiteNoise, EnergyInput)):
         ones = np.ones(n)
@@ -381,20 +391,20 @@ def _hybrid_point(mixture, heating, xtol):
         guess = np.full(n, np.log(total_input / total_loss) * (2.0 / 3.0))
     else:
         guess = np.full(len(free), np.log(heating.temperature))
-    nfev = 0
     sol = optimize.root(residual, guess, method="hybr", options={"xtol": 1e-13})
-    nfev += sol.nfev
-    good = sol.success and np.all(np.abs(residual(sol.x)) < 1e-10)
+    nfev = sol.nfev
+    u = sol.x
+    good = converged(u)
     if not good:
-        # relax the transient equations towards the stable state, then polish
-        traj = relax(mixture, heating, initial_temperatures=full(guess), duration=None)
-        nfev += int(traj.nfev)
-        start = np.log(traj.temperatures[-1][free])
-        if np.all(np.isfinite(start)):
-            sol = optimize.root(residual, start, method="hybr", options={"xtol": 1e-13})
-            nfev += sol.nfev
-            good = sol.success and np.all(np.abs(residual(sol.x)) < 1e-10)
-    T = full(sol.x)
+        # relax the transient equations onto the stable steady state, then polish
+        T, nf, settled = relax_to_steady(mixture, heating, full(guess))
+        nfev += nf
+        start = np.log(T[free])
+        sol = optimize.root(residual, start, method="hybr", options={"xtol": 1e-13})
+        nfev += sol.nfev
+        u = sol.x if converged(sol.x) else start
+        good = converged(u) or settled
+    T = full(u)
     zeta = collisional_loss(mixture, T, density=partner) / T
     message = "steady state found" if good else f"no converged steady state: {sol.message}"
     return T, zeta, bool(good), message, nfev

@@ -23,7 +23,7 @@ from granmix.heating import ElasticBath, EnergyInput, FreeCooling, GaussianTherm
 from granmix.mixture import Mixture, ParameterError
 from granmix.theory.balance import collision_frequency, collisional_loss
 
-__all__ = ["Transient", "relax", "temperature_rates"]
+__all__ = ["Transient", "relax", "relax_to_steady", "temperature_rates"]
 
 
 @dataclass(frozen=True)
@@ -114,3 +114,33 @@ def relax(mixture: Mixture, heating, initial_temperatures, *, times=None, durati
     return Transient(time=sol.t, temperatures=T, temperature_ratio=T[:, 0] / T[:, 1],
                      success=bool(sol.success), message=str(sol.message), nfev=int(sol.nfev),
                      mixture=mixture, heating=heating)
+
+
+def relax_to_steady(mixture: Mixture, heating, initial_temperatures, *, tol: float = 1e-9,
+                    max_collision_times: float = 1e9):
+    """Integrate the transient equations until the temperatures stop changing.
+
+    Free cooling is integrated as the Gaussian thermostat (same steady ratios,
+    fixed mixture temperature).  Time grows by factors of 10, from 10 mean
+    collision times up to ``max_collision_times``, until
+    max_i |d ln T_i/dt| / nu_min < tol.  Returns (temperatures, nfev, converged).
+    """
+    if isinstance(heating, FreeCooling):
+        heating = GaussianThermostat(temperature=heating.temperature)
+    T = np.array(initial_temperatures, dtype=float)
+    nfev = 0
+    span = 10.0
+    while span <= max_collision_times:
+        nu = collision_frequency(mixture, T)
+        nu_min = float(np.min(nu[nu > 0])) if np.any(nu > 0) else 1.0
+        traj = relax(mixture, heating, T, times=np.array([0.0, span / nu_min]), method="BDF",
+                     rtol=1e-10, atol=1e-12)
+        nfev += traj.nfev
+        if not traj.success or not np.all(np.isfinite(traj.temperatures[-1])):
+            return T, nfev, False
+        T = traj.temperatures[-1]
+        rate = temperature_rates(mixture, heating, T) / T
+        if np.max(np.abs(rate)) / nu_min < tol:
+            return T, nfev, True
+        span *= 10.0
+    return T, nfev, False
