@@ -345,25 +345,46 @@ def _dsmc_section(run: Reproduction, specs) -> list[str]:
         zs = [d / e if e > 0 else float("inf") for d, e in zip(diffs, errs)]
         return len(pairs), max(errs), max(diffs), max(zs)
 
+    worst = []
     for spec in specs:
         pairs = list({d.case: run.points[d.case] for _, c in spec.curves()
                       for d in c.dsmc}.items())
         if pairs:
             n, e, d, z = stats(pairs)
             lines.append(f"| {spec.number} | {n} | {e:.4f} | {d:.4f} | {z:.1f} |")
+            case, point = max(pairs, key=lambda cp: abs(cp[1].gamma - cp[0].theory()))
+            worst.append((f"figure {spec.number}", case, point))
     pairs = [(q.case, run.points[q.case]) for q in QUOTED if q.case in run.points]
     if pairs:
         n, e, d, z = stats(pairs)
         lines.append(f"| quoted cases | {n} | {e:.4f} | {d:.4f} | {z:.1f} |")
+    if worst:
+        lines += ["", "Largest departure in each figure, with the DSMC kurtosis a2 of each "
+                  "species (0 for a Gaussian):", ""]
+        for where, case, point in worst:
+            a2 = point.record.get("a2") or []
+            a2_text = ", ".join(f"{a:.3f}" for a in a2 if a is not None)
+            lines.append(f"- {where}: {_describe(case)}: DSMC {point.gamma:.4f} ± "
+                         f"{point.gamma_err:.4f}, theory {case.theory():.4f}; a2 = {a2_text}")
     rates = [p.record.get("collisions_per_second") for p in run.points.values()
              if p.record.get("collisions_per_second")]
     if rates:
         lines += ["", f"Engine speed: {np.median(rates) / 1e6:.2f} million collisions per "
                   "second per process (median over points, as recorded when each point ran)."]
-    lines += ["", "Departures larger than the error bars measure the Gaussian approximation "
-              "(the paper notes the largest ones at low alpha for m1 = m2 in the elastic-bath "
-              "model) and the finite particle number of DSMC.", ""]
+    lines += ["", "DSMC solves the Boltzmann equation without assuming Gaussian velocities; "
+              "departures larger than the error bars measure the Gaussian approximation of the "
+              "theory (they grow with a2, largest at low alpha in the elastic-bath model, as the "
+              "paper notes for m1 = m2, and larger still for a heavy bath) and, much less, the "
+              "finite particle number.", ""]
     return lines
+
+
+def _describe(case: Case) -> str:
+    a = (case.alpha11, case.alpha22, case.alpha12)
+    alpha = (f"alpha = {a[0]:g}" if a[0] == a[1] == a[2] else
+             f"alpha11 = {a[0]:g}, alpha22 = {a[1]:g}, alpha12 = {a[2]:g}")
+    return (f"{case.heating}, m2/m1 = {case.mass_ratio:.4g}, sigma2/sigma1 = "
+            f"{case.size_ratio:.4g}, n2/n1 = {case.density_ratio:.4g}, {alpha}")
 
 
 def _files_section(run: Reproduction, specs) -> list[str]:

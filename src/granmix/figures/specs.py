@@ -192,23 +192,27 @@ def figure5(quick: bool = False) -> FigureSpec:
     panels = []
     for panel, (a11, a22, a12) in zip("ab", ALPHA_SETS):
         curves = []
-        for n2, text, dash, _ in DENSITY_RATIOS:
+        for n2, text, dash, marker in DENSITY_RATIOS:
             curves.append(Curve(
                 name=f"set {panel} n2/n1={text}", label=rf"$n_2/n_1 = {text}$",
                 heating="white-noise", x=mass,
                 params=lambda m, n2=n2, a11=a11, a22=a22, a12=a12: {
                     "mass_ratio": m, "density_ratio": n2,
                     "alpha11": a11, "alpha22": a22, "alpha12": a12},
-                style={"color": "0.0", "linestyle": dash}))
+                style={"color": "0.0", "linestyle": dash},
+                dsmc_x=_dsmc(quick, (1.5, 3.0, 5.0, 8.0)),
+                dsmc_style={"marker": marker, "color": "0.0", "markersize": 5,
+                            "markerfacecolor": "white" if marker != "+" else "0.0"}))
         panels.append(Panel(panel, _alpha_set_title(panel, a11, a22, a12), xlabel=MASS_LABEL,
                             ylabel=GAMMA_LABEL, x_name="mass_ratio", curves=curves,
                             experiments=[FEITOSA_MENON] if panel == "b" else [],
                             xlim=(1.0, 10.0), legend={"loc": "upper right"}))
     return FigureSpec(
         5, "unequal_alpha_mass",
-        "Unequal restitution coefficients: gamma against mass ratio",
+        "Unequal restitution coefficients: gamma against mass ratio (theory and DSMC)",
         ("sigma1 = sigma2, white noise, 3D, chi = 1; (a) alpha11 = 0.7, alpha12 = 0.8, "
-         "alpha22 = 0.9; (b) reversed, with Feitosa and Menon's measurements (stars)."),
+         "alpha22 = 0.9; (b) reversed, with Feitosa and Menon's measurements (stars). Lines "
+         "theory, symbols DSMC."),
         panels)
 
 
@@ -225,16 +229,18 @@ def figure6(quick: bool = False) -> FigureSpec:
                 params=lambda s, rho=rho, a11=a11, a22=a22, a12=a12: {
                     "mass_ratio": rho * s**3, "size_ratio": s, "density_ratio": 1.0,
                     "alpha11": a11, "alpha22": a22, "alpha12": a12},
-                style={"color": GREYS[k], "linestyle": DASHES[k], "marker": MARKERS[k],
-                       "markevery": 20, "markersize": 4, "markerfacecolor": "white"}))
+                style={"color": GREYS[k], "linestyle": DASHES[k]},
+                dsmc_x=_dsmc(quick, (1.25, 1.75, 2.5)),
+                dsmc_style={"marker": MARKERS[k], "color": GREYS[k], "markersize": 5,
+                            "markerfacecolor": "white"}))
         panels.append(Panel(panel, _alpha_set_title(panel, a11, a22, a12), xlabel=SIZE_LABEL,
                             ylabel=GAMMA_LABEL, x_name="size_ratio", curves=curves,
                             xlim=(1.0, 3.0), legend={"loc": "upper right"}))
     return FigureSpec(
         6, "unequal_alpha_size",
-        "Unequal restitution coefficients, n1 = n2: gamma against size ratio",
+        "Unequal restitution coefficients, n1 = n2: gamma against size ratio (theory and DSMC)",
         ("n1 = n2, m2/m1 = (rho2/rho1)(sigma2/sigma1)^3, white noise, 3D, chi = 1; (a) "
-         "alpha11 = 0.7, alpha12 = 0.8, alpha22 = 0.9; (b) reversed."),
+         "alpha11 = 0.7, alpha12 = 0.8, alpha22 = 0.9; (b) reversed. Lines theory, symbols DSMC."),
         panels)
 
 
