@@ -47,6 +47,8 @@ FORMAT_VERSION = 1
 #: histogram of c = v_x/v0 on [-HIST_WIDTH, HIST_WIDTH]
 HIST_WIDTH = 4.0
 HIST_BINS = 80
+#: speed-class edges in units of v0 = sqrt(2T/m) (docs/dsmc.md: measured choice)
+SPEED_CLASS_EDGES = (1.3, 2.0)
 
 
 def heating_mode(heating, n_species: int) -> tuple[int, int]:
@@ -82,11 +84,11 @@ def split_particles(fractions: np.ndarray, particles: int) -> np.ndarray:
 def pair_constants(mixture: Mixture, counts: np.ndarray, bath: int):
     """Pair types and their constants.
 
-    Returns (pi, pj, pc, ap, aq, volume): pair type k collides species pi[k]
-    with pj[k]; its candidate rate per unit majorant speed is pc[k] =
-    (number of pairs) * chi sigma^(d-1) beta_1 / V (same-species pairs are
-    N_i (N_i - 1)/2, each at N_i/(N_i - 1) times the rate so that one
-    particle meets its own species at the Boltzmann rate n_i); the velocity
+    Returns (pi, pj, pk, ap, aq, volume): pair type k collides species pi[k]
+    with pj[k]; one pair collides at rate pk[k] |g| with pk = chi sigma^(d-1)
+    beta_1 / V (same-species pairs, N_i (N_i - 1)/2 of them, at N_i/(N_i - 1)
+    times that, so that one particle meets its own species at the Boltzmann
+    rate n_i beta_1 chi sigma^(d-1) |g|); the velocity
     changes are v_p -= ap delta, v_q += aq delta with delta = (sigma.g) sigma,
     ap = mu_ji (1 + alpha), aq = mu_ij (1 + alpha) (0 for a bath partner).
     """
@@ -107,17 +109,15 @@ def pair_constants(mixture: Mixture, counts: np.ndarray, bath: int):
             if i == j:
                 if counts[i] < 2:
                     continue
-                npairs = counts[i] * (counts[i] - 1) / 2.0
                 corr = counts[i] / (counts[i] - 1.0)
             else:
                 if counts[i] < 1 or counts[j] < 1:
                     continue
-                npairs = float(counts[i]) * counts[j]
                 corr = 1.0
             a, b = i, j
             if a == bath:
                 a, b = b, a
-            c = npairs * corr * chi[i, j] * sig[i, j] ** (d - 1) * beta1 / volume
+            c = corr * chi[i, j] * sig[i, j] ** (d - 1) * beta1 / volume
             pi.append(a)
             pj.append(b)
             pc.append(c)
@@ -172,7 +172,7 @@ class Replica:
     """One independent DSMC system: set-up and full dynamic state."""
 
     #: names of the dynamic arrays saved in a checkpoint
-    STATE = ("v", "rng", "vmax2", "temps", "clock", "counts", "tally", "hist",
+    STATE = ("v", "rng", "vmax2", "temps", "tref", "clock", "counts", "tally", "hist",
              "rec_t", "rec_T", "rec_q", "rec_lns", "counts_burn", "progress", "wall")
 
     def __init__(self, config: Config):
@@ -185,13 +185,13 @@ class Replica:
         self.mode, self.bath = heating_mode(cfg.heating, mix.n_species)
         ns = mix.n_species
         self.counts_per_species = counts = split_particles(mix.number_fraction, cfg.particles)
-        if np.any(counts[mix.density > 0] < 2):
+        if np.any(counts < 2):
             raise ParameterError(
                 f"particles: {cfg.particles} particles leave fewer than 2 in some species "
                 f"(per species: {counts.tolist()}); use more particles")
         self.start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         self.mass = np.asarray(mix.mass, dtype=float)
-        (self.pi, self.pj, self.pc, self.ap, self.aq,
+        (self.pi, self.pj, self.pk, self.ap, self.aq,
          self.volume) = pair_constants(mix, counts, self.bath)
         if self.pi.size == 0:
             raise ParameterError("particles: no pair of particles can collide")
@@ -213,6 +213,8 @@ class Replica:
         self.record_every = max(1, int(round(cfg.samples / cfg.step)))
         hist_every = max(1, int(round(10 * self.record_every)))
         self.ipar = np.array([self.mode, self.bath, hist_every, self.n_burn], dtype=np.int64)
+        self.cedges = np.asarray(SPEED_CLASS_EDGES, dtype=float)
+        self._scratch = np.empty((int(self.start[-1]), d))
         self.digest = cfg.digest()
         self._fresh_state()
 
@@ -265,6 +267,7 @@ class Replica:
             w2 = np.einsum("ij,ij->i", blk, blk)
             self.vmax2[s] = w2.max()
             self.temps[s] = self.mass[s] * w2.sum() / (d * blk.shape[0])
+        self.tref = self.temps.copy()
         self.clock = np.zeros(2)
         self.counts = np.zeros((ns, ns), dtype=np.int64)
         self.tally = np.zeros(2, dtype=np.int64)
@@ -298,9 +301,11 @@ class Replica:
         rec_T = np.empty((n_steps, self.rec_T.shape[1]))
         rec_q = np.empty_like(rec_T)
         rec_lns = np.empty(n_steps)
-        K.run_steps(self.v, self.start, self.mass, self.rng, self.vmax2, self.temps, self.clock,
-                    self.counts, self.tally, self.hist, self.pi, self.pj, self.pc, self.ap,
-                    self.aq, self.nu_w, self.fpar, self.ipar, K.ZIG_X, K.ZIG_R,
+        K.run_steps(self.v, self.start, self.mass, self.rng, self.vmax2, self.temps, self.tref,
+                    self.clock,
+                    self.counts, self.tally, self.hist, self.pi, self.pj, self.pk, self.ap,
+                    self.aq, self.nu_w, self.fpar, self.ipar, self.cedges, self._scratch,
+                    K.ZIG_X, K.ZIG_R,
                     n_steps, k0, rec_t, rec_T, rec_q, rec_lns)
         self.rec_t[sl] = rec_t
         self.rec_T[sl] = rec_T

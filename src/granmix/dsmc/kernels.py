@@ -258,67 +258,102 @@ def sample_normal_direction(g, n, rng, zx, zr):
 
 # --------------------------------------------------------- the run loop
 @njit(cache=True)
-def _rates(vmax2, pi, pj, pc, cum):
-    """Cumulative majorant rates of the pair types; returns the total."""
+def _class_weights(s, cls_start, cls_b, cls_cum, bsum):
+    """Cumulative class weights n_m b_m of species s and their total B_s."""
+    tot = 0.0
+    for m in range(cls_b.shape[1]):
+        tot += (cls_start[s, m + 1] - cls_start[s, m]) * cls_b[s, m]
+        cls_cum[s, m] = tot
+    bsum[s] = tot
+
+
+@njit(cache=True)
+def _type_rates(pi, pj, pk, ncount, bsum, tcum):
+    """Cumulative majorant rates of the pair types, R_k = pk W_k with
+    W_k = N_j B_i + N_i B_j (i != j) or (N_i - 1) B_i; returns the total."""
     tot = 0.0
     for k in range(pi.shape[0]):
-        tot += pc[k] * (math.sqrt(vmax2[pi[k]]) + math.sqrt(vmax2[pj[k]]))
-        cum[k] = tot
+        i = pi[k]
+        j = pj[k]
+        if i == j:
+            w = (ncount[i] - 1.0) * bsum[i]
+        else:
+            w = ncount[j] * bsum[i] + ncount[i] * bsum[j]
+        tot += pk[k] * w
+        tcum[k] = tot
     return tot
 
 
 @njit(cache=True)
-def _measure(v, start, mass, dim, com, e2, e4, vmax2):
-    """Per-species sum |v - com|^2, sum |v - com|^4 and max |v - com|^2 (exact)."""
+def _partition(src, dst, start, mass, com, scale, tref, cedges, edge2, cls_start, cls_b,
+               cls_cum, bsum, cls_of, ccount, cfill, e2, e4, vmax2):
+    """One pass per species: x = (src - com) * scale is measured (sum |x|^2,
+    sum |x|^4, max |x|^2), classified by speed (edges cedges * v0, v0 from
+    ``tref``) and written to ``dst`` sorted by class (stable counting sort).
+    Class bounds are the exact maxima of |x| in each class.  On data already
+    sorted with the same edges, com = 0 and scale = 1 this is the identity."""
     ns = start.shape[0] - 1
+    dim = src.shape[1]
+    nk = cls_b.shape[1]
     for s in range(ns):
+        v02 = 2.0 * tref[s] / mass[s]
+        for m in range(nk - 1):
+            edge2[s, m] = cedges[m] * cedges[m] * v02
+        for m in range(nk):
+            ccount[m] = 0
+            cls_b[s, m] = 0.0
         a2 = 0.0
         a4 = 0.0
         mx = 0.0
         for p in range(start[s], start[s + 1]):
             w = 0.0
-            for k in range(dim):
-                x = v[p, k] - com[k]
+            for c in range(dim):
+                x = (src[p, c] - com[c]) * scale
                 w += x * x
             a2 += w
             a4 += w * w
             if w > mx:
                 mx = w
+            m = 0
+            while m < nk - 1 and w > edge2[s, m]:
+                m += 1
+            ccount[m] += 1
+            if w > cls_b[s, m]:
+                cls_b[s, m] = w
+            cls_of[p - start[s]] = m
         e2[s] = a2
         e4[s] = a4
         vmax2[s] = mx
-
-
-@njit(cache=True)
-def _centre_of_mass(v, start, mass, dim, com, skip):
-    """Mass-weighted mean velocity of all species but ``skip`` (-1: none)."""
-    ns = start.shape[0] - 1
-    mtot = 0.0
-    for k in range(dim):
-        com[k] = 0.0
-    for s in range(ns):
-        if s == skip:
-            continue
+        pos = start[s]
+        for m in range(nk):
+            cls_start[s, m] = pos
+            cfill[m] = pos
+            pos += ccount[m]
+            cls_b[s, m] = math.sqrt(cls_b[s, m])
+        cls_start[s, nk] = pos
         for p in range(start[s], start[s + 1]):
-            for k in range(dim):
-                com[k] += mass[s] * v[p, k]
-        mtot += mass[s] * (start[s + 1] - start[s])
-    for k in range(dim):
-        com[k] /= mtot
+            m = cls_of[p - start[s]]
+            q = cfill[m]
+            for c in range(dim):
+                dst[q, c] = (src[p, c] - com[c]) * scale
+            cfill[m] = q + 1
+        _class_weights(s, cls_start, cls_b, cls_cum, bsum)
 
 
 @njit(cache=True)
-def run_steps(v, start, mass, rng, vmax2, temps, clock, counts, tally, hist,
-              pi, pj, pc, ap, aq, nu_w, fpar, ipar, zx, zr,
+def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, hist,
+              pi, pj, pk, ap, aq, nu_w, fpar, ipar, cedges, scratch, zx, zr,
               n_steps, step0, rec_t, rec_T, rec_q, rec_lns):
     """Advance ``n_steps`` steps; each step is a collision phase of duration
-    dt = step / nu(T) followed by a sweep (thermostat, exact majorant, measurement).
+    dt = step / nu(T) followed by a sweep (heating, centre of mass removed,
+    measurement, speed classes rebuilt with exact bounds).
 
     fpar = [step (collisions per particle), xi0^2, target mixture T,
             bath T, histogram half-width (in units of v0)]
     ipar = [mode, bath species (-1 none), hist_every, hist_from (global step)]
     clock = [t (candidate clock), t_sweep (time of the last sweep)]
     tally = [candidates, steps done]
+    tref = temperatures that set the speed-class edges of the current order.
     Records (per step r): rec_t[r] time, rec_T[r, s] temperatures,
     rec_q[r, s] = <|v|^4>/<|v|^2>^2, rec_lns[r] = ln of the free-cooling
     velocity rescaling factor.
@@ -336,22 +371,44 @@ def run_steps(v, start, mass, rng, vmax2, temps, clock, counts, tally, hist,
     t_bath = fpar[3]
     hwidth = fpar[4]
     nbins = hist.shape[1]
-    cum = np.empty(npair)
-    gmax = np.empty(npair)
+    nk = cedges.shape[0] + 1
+    tcum = np.empty(npair)
+    edge2 = np.empty((ns, max(nk - 1, 1)))
+    cls_b = np.empty((ns, nk))
+    cls_cum = np.empty((ns, nk))
+    cls_start = np.empty((ns, nk + 1), dtype=np.int64)
+    bsum = np.empty(ns)
+    ccount = np.empty(nk, dtype=np.int64)
+    cfill = np.empty(nk, dtype=np.int64)
+    nmax = 0
+    for s in range(ns):
+        nmax = max(nmax, start[s + 1] - start[s])
+    cls_of = np.empty(nmax, dtype=np.int8)
     g = np.empty(dim)
     buf = np.empty(dim)
     com = np.zeros(dim)
+    mom = np.zeros(dim)
     e2 = np.empty(ns)
     e4 = np.empty(ns)
     e2b = np.empty(ns)
     e4b = np.empty(ns)
+    vm2 = np.empty(ns)
     ncount = np.empty(ns)
+    mtot = 0.0
     for s in range(ns):
         ncount[s] = start[s + 1] - start[s]
+        if s != bath:
+            mtot += mass[s] * ncount[s]
     s0, s1, s2, s3 = rng[0], rng[1], rng[2], rng[3]
     t = clock[0]
     t_sweep = clock[1]
     ncand = tally[0]
+    # the classes of the saved order (identity on the data, rebuilds the tables)
+    _partition(v, scratch, start, mass, com, 1.0, tref, cedges, edge2, cls_start, cls_b,
+               cls_cum, bsum, cls_of, ccount, cfill, e2, e4, vm2)
+    cur = scratch
+    alt = v
+    in_scratch = True
     for r in range(n_steps):
         # ---- step length from the Gaussian collision frequency at the current T
         nu = 0.0
@@ -367,10 +424,8 @@ def run_steps(v, start, mass, rng, vmax2, temps, clock, counts, tally, hist,
             ntot += ncount[s]
         dt = step * ntot / nu
         t_end = t_sweep + dt
+        rate = _type_rates(pi, pj, pk, ncount, bsum, tcum)
         # ---- collision phase
-        rate = _rates(vmax2, pi, pj, pc, cum)
-        for k in range(npair):
-            gmax[k] = math.sqrt(vmax2[pi[k]]) + math.sqrt(vmax2[pj[k]])
         if rate > 0.0:
             inv = 1.0 / rate
             while t + inv <= t_end:
@@ -379,27 +434,80 @@ def run_steps(v, start, mass, rng, vmax2, temps, clock, counts, tally, hist,
                 rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
                 x = _unit(rr) * rate
                 k = 0
-                while k < npair - 1 and x >= cum[k]:
+                while k < npair - 1 and x >= tcum[k]:
                     k += 1
                 i = pi[k]
                 j = pj[k]
+                # position inside the type's weight W = N_j B_i + N_i B_j (or (N_i - 1) B_i)
+                if k > 0:
+                    x -= tcum[k - 1]
+                x /= pk[k]
                 rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                uu = _unit(rr)
                 if i == j:
-                    p = start[i] + int(_unit(rr) * ncount[i])
+                    # p weighted by its class bound, q uniform among the others
+                    y = x / (ncount[i] - 1.0)
+                    m = 0
+                    while m < nk - 1 and y >= cls_cum[i, m]:
+                        m += 1
+                    n_m = cls_start[i, m + 1] - cls_start[i, m]
+                    if n_m == 0:
+                        continue  # only reachable through rounding at the top end
+                    p = cls_start[i, m] + int(uu * n_m)
+                    mp = m
                     rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
                     q = start[i] + int(_unit(rr) * (ncount[i] - 1.0))
                     if q >= p:
                         q += 1
+                    wq = 0.0
+                    for c in range(dim):
+                        wq += cur[q, c] * cur[q, c]
+                    mq = 0
+                    while mq < nk - 1 and wq > edge2[i, mq]:
+                        mq += 1
                 else:
-                    p = start[i] + int(_unit(rr) * ncount[i])
-                    rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                    q = start[j] + int(_unit(rr) * ncount[j])
+                    if x < ncount[j] * bsum[i]:
+                        y = x / ncount[j]
+                        m = 0
+                        while m < nk - 1 and y >= cls_cum[i, m]:
+                            m += 1
+                        n_m = cls_start[i, m + 1] - cls_start[i, m]
+                        if n_m == 0:
+                            continue
+                        p = cls_start[i, m] + int(uu * n_m)
+                        mp = m
+                        rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                        q = start[j] + int(_unit(rr) * ncount[j])
+                        wq = 0.0
+                        for c in range(dim):
+                            wq += cur[q, c] * cur[q, c]
+                        mq = 0
+                        while mq < nk - 1 and wq > edge2[j, mq]:
+                            mq += 1
+                    else:
+                        y = (x - ncount[j] * bsum[i]) / ncount[i]
+                        m = 0
+                        while m < nk - 1 and y >= cls_cum[j, m]:
+                            m += 1
+                        n_m = cls_start[j, m + 1] - cls_start[j, m]
+                        if n_m == 0:
+                            continue
+                        q = cls_start[j, m] + int(uu * n_m)
+                        mq = m
+                        rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                        p = start[i] + int(_unit(rr) * ncount[i])
+                        wp = 0.0
+                        for c in range(dim):
+                            wp += cur[p, c] * cur[p, c]
+                        mp = 0
+                        while mp < nk - 1 and wp > edge2[i, mp]:
+                            mp += 1
                 g2 = 0.0
                 for c in range(dim):
-                    g[c] = v[p, c] - v[q, c]
+                    g[c] = cur[p, c] - cur[q, c]
                     g2 += g[c] * g[c]
                 rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                y = _unit(rr) * gmax[k]
+                y = _unit(rr) * (cls_b[i, mp] + cls_b[j, mq])
                 if y * y >= g2:
                     continue
                 # accepted
@@ -431,79 +539,161 @@ def run_steps(v, start, mass, rng, vmax2, temps, clock, counts, tally, hist,
                 wp = 0.0
                 wq = 0.0
                 for c in range(dim):
-                    x1 = v[p, c] - a * buf[c]
-                    v[p, c] = x1
-                    wp += (x1 - com[c]) * (x1 - com[c])
+                    x1 = cur[p, c] - a * buf[c]
+                    cur[p, c] = x1
+                    wp += x1 * x1
                     if b != 0.0:
-                        x2 = v[q, c] + b * buf[c]
-                        v[q, c] = x2
-                        wq += (x2 - com[c]) * (x2 - com[c])
+                        x2 = cur[q, c] + b * buf[c]
+                        cur[q, c] = x2
+                        wq += x2 * x2
                 counts[i, j] += 1
-                if wp > vmax2[i] or (b != 0.0 and wq > vmax2[j]):
-                    if wp > vmax2[i]:
-                        vmax2[i] = wp
-                    if b != 0.0 and wq > vmax2[j]:
-                        vmax2[j] = wq
-                    rate = _rates(vmax2, pi, pj, pc, cum)
+                # keep every particle in the class of its speed, bounds exact
+                # (written out: calls with array arguments cost reference counting)
+                any_change = False
+                for side in range(2):
+                    if side == 0:
+                        s = i
+                        pos = p
+                        other = q
+                        w = wp
+                        kf = mp
+                    else:
+                        if b == 0.0:
+                            break
+                        s = j
+                        pos = q
+                        other = p
+                        w = wq
+                        kf = mq
+                    kt = 0
+                    while kt < nk - 1 and w > edge2[s, kt]:
+                        kt += 1
+                    changed = kt != kf
+                    kk = kf
+                    while kk < kt:
+                        last = cls_start[s, kk + 1] - 1
+                        if last != pos:
+                            for c in range(dim):
+                                tmp = cur[pos, c]
+                                cur[pos, c] = cur[last, c]
+                                cur[last, c] = tmp
+                            if other == last:
+                                other = pos
+                            pos = last
+                        cls_start[s, kk + 1] -= 1
+                        kk += 1
+                    while kk > kt:
+                        first = cls_start[s, kk]
+                        if first != pos:
+                            for c in range(dim):
+                                tmp = cur[pos, c]
+                                cur[pos, c] = cur[first, c]
+                                cur[first, c] = tmp
+                            if other == first:
+                                other = pos
+                            pos = first
+                        cls_start[s, kk] += 1
+                        kk -= 1
+                    if w > cls_b[s, kt] * cls_b[s, kt]:
+                        cls_b[s, kt] = math.sqrt(w)
+                        changed = True
+                    if changed:
+                        any_change = True
+                        tot = 0.0
+                        for mm in range(nk):
+                            tot += (cls_start[s, mm + 1] - cls_start[s, mm]) * cls_b[s, mm]
+                            cls_cum[s, mm] = tot
+                        bsum[s] = tot
+                    if side == 0:
+                        p = pos
+                        q = other
+                    else:
+                        q = pos
+                        p = other
+                if any_change:
+                    rate = 0.0
                     for kk in range(npair):
-                        gmax[kk] = math.sqrt(vmax2[pi[kk]]) + math.sqrt(vmax2[pj[kk]])
+                        ti = pi[kk]
+                        tj = pj[kk]
+                        if ti == tj:
+                            rate += pk[kk] * (ncount[ti] - 1.0) * bsum[ti]
+                        else:
+                            rate += pk[kk] * (ncount[tj] * bsum[ti] + ncount[ti] * bsum[tj])
+                        tcum[kk] = rate
                     inv = 1.0 / rate
         # ---- sweep at t_end
         lns = 0.0
+        scale = 1.0
+        for c in range(dim):
+            com[c] = 0.0
+            mom[c] = 0.0
         if mode == 1:
-            # measure before the kick (about the current centre of mass)
-            _measure(v, start, mass, dim, com, e2b, e4b, vmax2)
+            # one pass: moments before the kick, the kick, the momentum after it
             amp = math.sqrt(xi2 * dt)
-            for p in range(v.shape[0]):
-                for c in range(dim):
-                    # ziggurat fast path written out (a call costs ~10x the draw)
-                    rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                    u = 2.0 * _unit(rr) - 1.0
-                    li = int(rr & _U127)
-                    if abs(u) < zr[li]:
-                        z = u * zx[li]
-                    else:
-                        z, s0, s1, s2, s3 = _normal_slow(rr, s0, s1, s2, s3, zx, zr)
-                    v[p, c] += amp * z
-        elif mode == 3:
-            b0 = start[bath]
-            b1 = start[bath + 1]
-            sd = math.sqrt(t_bath / mass[bath])
-            for p in range(b0, b1):
-                for c in range(dim):
-                    rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                    u = 2.0 * _unit(rr) - 1.0
-                    li = int(rr & _U127)
-                    if abs(u) < zr[li]:
-                        z = u * zx[li]
-                    else:
-                        z, s0, s1, s2, s3 = _normal_slow(rr, s0, s1, s2, s3, zx, zr)
-                    v[p, c] = sd * z
-        if mode == 3:
+            for s in range(ns):
+                a2 = 0.0
+                a4 = 0.0
+                for p in range(start[s], start[s + 1]):
+                    w = 0.0
+                    for c in range(dim):
+                        x = cur[p, c]
+                        w += x * x
+                        # ziggurat fast path written out (a call costs ~10x the draw)
+                        rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                        u = 2.0 * _unit(rr) - 1.0
+                        li = int(rr & _U127)
+                        if abs(u) < zr[li]:
+                            z = u * zx[li]
+                        else:
+                            z, s0, s1, s2, s3 = _normal_slow(rr, s0, s1, s2, s3, zx, zr)
+                        x += amp * z
+                        cur[p, c] = x
+                        mom[c] += mass[s] * x
+                    a2 += w
+                    a4 += w * w
+                e2b[s] = a2
+                e4b[s] = a4
             for c in range(dim):
-                com[c] = 0.0
-        else:
-            _centre_of_mass(v, start, mass, dim, com, -1)
-            for p in range(v.shape[0]):
-                for c in range(dim):
-                    v[p, c] -= com[c]
-            for c in range(dim):
-                com[c] = 0.0
-        _measure(v, start, mass, dim, com, e2, e4, vmax2)
-        if mode == 2:
+                com[c] = mom[c] / mtot
+        elif mode == 2:
             emix = 0.0
             for s in range(ns):
-                emix += mass[s] * e2[s]
-            tmix = emix / (dim * v.shape[0])
-            f = math.sqrt(t_target / tmix)
-            lns = math.log(f)
-            for p in range(v.shape[0]):
+                a2 = 0.0
+                for p in range(start[s], start[s + 1]):
+                    for c in range(dim):
+                        x = cur[p, c]
+                        a2 += x * x
+                        mom[c] += mass[s] * x
+                emix += mass[s] * a2
+            c2 = 0.0
+            for c in range(dim):
+                com[c] = mom[c] / mtot
+                c2 += com[c] * com[c]
+            tmix = (emix - mtot * c2) / (dim * cur.shape[0])
+            scale = math.sqrt(t_target / tmix)
+            lns = math.log(scale)
+        elif mode == 3:
+            sd = math.sqrt(t_bath / mass[bath])
+            for p in range(start[bath], start[bath + 1]):
                 for c in range(dim):
-                    v[p, c] *= f
-            for s in range(ns):
-                e2[s] *= f * f
-                e4[s] *= f * f * f * f
-                vmax2[s] *= f * f
+                    rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                    u = 2.0 * _unit(rr) - 1.0
+                    li = int(rr & _U127)
+                    if abs(u) < zr[li]:
+                        z = u * zx[li]
+                    else:
+                        z, s0, s1, s2, s3 = _normal_slow(rr, s0, s1, s2, s3, zx, zr)
+                    cur[p, c] = sd * z
+        for s in range(ns):
+            tref[s] = temps[s]
+        _partition(cur, alt, start, mass, com, scale, tref, cedges, edge2, cls_start, cls_b,
+                   cls_cum, bsum, cls_of, ccount, cfill, e2, e4, vmax2)
+        tmp_arr = cur
+        cur = alt
+        alt = tmp_arr
+        in_scratch = not in_scratch
+        for c in range(dim):
+            com[c] = 0.0
         for s in range(ns):
             tn = mass[s] * e2[s] / (dim * ncount[s])
             qn = ncount[s] * e4[s] / (e2[s] * e2[s])
@@ -523,12 +713,14 @@ def run_steps(v, start, mass, rng, vmax2, temps, clock, counts, tally, hist,
         if gstep >= hist_from and (gstep - hist_from) % hist_every == 0:
             for s in range(ns):
                 v0 = math.sqrt(2.0 * temps[s] / mass[s])
-                scale = nbins / (2.0 * hwidth * v0)
+                bscale = nbins / (2.0 * hwidth * v0)
                 for p in range(start[s], start[s + 1]):
                     for c in range(dim):
-                        bi = int(math.floor((v[p, c] + hwidth * v0) * scale))
+                        bi = int(math.floor((cur[p, c] + hwidth * v0) * bscale))
                         if 0 <= bi < nbins:
                             hist[s, bi] += 1.0
+    if in_scratch:
+        v[:, :] = scratch
     rng[0], rng[1], rng[2], rng[3] = s0, s1, s2, s3
     clock[0] = t
     clock[1] = t_sweep
