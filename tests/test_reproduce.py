@@ -277,6 +277,7 @@ def test_cache_entries_are_keyed_by_parameters_seed_and_version(tmp_path):
     assert key != point_key(case, DSMCSettings(particles=101, collisions=5), seed)
     assert key != point_key(CASES[1], TINY, seed)
     assert key != point_key(case, TINY, seed, version="0.0.0")
+    assert key != point_key(case, TINY, seed, engine="another engine")
     assert point_seed(case, 2002) != point_seed(case, 2003)
     assert point_seed(case, 2002) != point_seed(CASES[1], 2002)
     compute_points([case], TINY, cache_dir=tmp_path, point_function=_fake_point)

@@ -2,7 +2,8 @@
 
 A point is a :class:`Case` run with :class:`DSMCSettings` and a seed.  Its
 result is cached as one JSON file named by the SHA-256 of the case, the
-settings, the seed and the granmix version, written atomically as soon as the
+settings, the seed, the granmix version and a fingerprint of the DSMC
+engine's sources, written atomically as soon as the
 point finishes: an interrupted reproduction loses no finished point, and a
 second run reads every point back instantly.  Points run in worker processes
 (``concurrent.futures.ProcessPoolExecutor``), one point per process at a time.
@@ -13,6 +14,7 @@ another ``point_function`` with the same signature.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -65,10 +67,28 @@ def point_seed(case: Case, base_seed: int) -> int:
     return int.from_bytes(hashlib.sha256(text.encode()).digest()[:4], "little") & 0x7FFFFFFF
 
 
-def point_key(case: Case, settings: DSMCSettings, seed: int, version: str = __version__) -> str:
-    """Cache key: SHA-256 of the case, the settings, the seed and the granmix version."""
+@functools.lru_cache(maxsize=1)
+def engine_fingerprint() -> str:
+    """SHA-256 of the DSMC engine's source files (empty if the engine is not there).
+
+    Part of the cache key, so that a changed engine at the same granmix version
+    (a development tree) does not reuse points the old engine computed.
+    """
+    folder = Path(__file__).resolve().parent.parent / "dsmc"
+    digest = hashlib.sha256()
+    for path in sorted(folder.glob("*.py")):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest() if folder.is_dir() else ""
+
+
+def point_key(case: Case, settings: DSMCSettings, seed: int, version: str = __version__,
+              engine: str | None = None) -> str:
+    """Cache key: SHA-256 of the case, the settings, the seed, the granmix version and
+    the engine's source fingerprint."""
     text = json.dumps({"case": case.as_dict(), "settings": settings.as_dict(),
-                       "seed": int(seed), "granmix": version}, sort_keys=True)
+                       "seed": int(seed), "granmix": version,
+                       "engine": engine_fingerprint() if engine is None else engine},
+                      sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
 

@@ -21,7 +21,7 @@ MASS_LABEL = r"mass ratio $m_2/m_1$ (dimensionless)"
 SIZE_LABEL = r"size ratio $\sigma_2/\sigma_1$ (dimensionless)"
 
 #: grey levels for up to four families of curves (black to mid grey)
-GREYS = ("0.0", "0.35", "0.55", "0.7")
+GREYS = ("0.0", "0.3", "0.45", "0.6")
 DASHES = ("-", "--", "-.", ":")
 MARKERS = ("o", "s", "^", "D")
 
