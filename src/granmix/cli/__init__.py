@@ -20,6 +20,7 @@ COMMANDS = {
     "reproduce": "granmix.cli.reproduce:reproduce",
     "sweep": "granmix.cli.sweep:sweep",
     "plot": "granmix.cli.plot:plot",
+    "dsmc": "granmix.cli.dsmc:dsmc",
 }
 
 

@@ -26,8 +26,9 @@ log = logging.getLogger("granmix.dsmc")
 
 #: burn-in (collisions per particle) when ``burn_in=None``
 DEFAULT_BURN_IN = 50.0
-#: collisions per particle between two sweeps (thermostat, majorant, record)
-DEFAULT_STEP = 0.5
+#: collisions per particle between two sweeps (heating, classes, record), by heating:
+#: white noise carries an O(step^2) splitting error (docs/dsmc.md), the others none
+DEFAULT_STEP = {"white-noise": 0.5, "other": 2.0}
 #: wall seconds a kernel call aims at (progress and checkpoint granularity)
 _CHUNK_SECONDS = 0.25
 
@@ -203,7 +204,7 @@ def _worker(cfg, checkpoint, interval, resume, queue):
 def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: float = 500.0,
              burn_in: float | None = None, seed: int = 1, workers: int = 1,
              checkpoint=None, checkpoint_interval: float = 10.0, resume: bool = False,
-             progress: bool = False, samples: float = 1.0, step: float = DEFAULT_STEP,
+             progress: bool = False, samples: float = 1.0, step: float | None = None,
              initial_temperatures=None) -> DSMCResult:
     """DSMC of the homogeneous Boltzmann-Enskog equation of ``mixture`` under ``heating``.
 
@@ -227,8 +228,8 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
     progress : show a progress bar on stderr (after 2 s, only on a terminal).
     samples : interval of the returned time series, collisions per particle.
     step : collisions per particle between two sweeps (heating applied,
-        majorant recomputed, temperatures recorded).  The white-noise
-        splitting error is O(step^2) (docs/dsmc.md).
+        speed classes rebuilt, temperatures recorded); None: 0.5 for white
+        noise, whose splitting error is O(step^2) (docs/dsmc.md), 2 otherwise.
     initial_temperatures : (N,) starting temperatures (default: the theory's
         steady state; all 1 without heating).
     """
@@ -242,6 +243,9 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
     _check_number("workers", workers, 1, integer=True)
     _check_number("checkpoint_interval", checkpoint_interval, 0, allow_equal=False)
     _check_number("samples", samples, 0, allow_equal=False)
+    if step is None:
+        from granmix.heating import WhiteNoise
+        step = DEFAULT_STEP["white-noise" if isinstance(heating, WhiteNoise) else "other"]
     _check_number("step", step, 0, allow_equal=False)
     if step > 10:
         raise ParameterError(f"step: at most 10 collisions per particle, got {step}")

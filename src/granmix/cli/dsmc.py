@@ -1,0 +1,100 @@
+"""``granmix dsmc``: DSMC of the homogeneous Boltzmann-Enskog equation of the mixture."""
+
+from __future__ import annotations
+
+import sys
+
+import click
+import numpy as np
+
+from granmix.cli.options import (dump_json, heating_from_options, mixture_from_options,
+                                 species_options)
+
+
+@click.command()
+@species_options
+@click.option("--particles", type=int, default=20000, show_default=True,
+              help="Particles per replica (split among the species by number fraction).")
+@click.option("--collisions", type=float, default=500.0, show_default=True,
+              help="Mean collisions per particle after burn-in (all replicas together).")
+@click.option("--burn-in", "burn_in", type=float, default=None,
+              help="Collisions per particle discarded first (default 50).")
+@click.option("--seed", type=int, default=1, show_default=True, help="Random seed.")
+@click.option("--workers", type=int, default=1, show_default=True,
+              help="Independent replicas run in parallel processes, combined.")
+@click.option("--step", type=float, default=None,
+              help="Collisions per particle between heating sweeps "
+                   "(default 0.5 for white noise, 2 otherwise).")
+@click.option("--samples", type=float, default=1.0, show_default=True,
+              help="Interval of the reported time series, collisions per particle.")
+@click.option("--checkpoint", type=click.Path(dir_okay=False), default=None,
+              help="Write the full state here, atomically (replica K of several: FILE.rK).")
+@click.option("--checkpoint-interval", "checkpoint_interval", type=float, default=10.0,
+              show_default=True, help="Wall seconds between checkpoint writes.")
+@click.option("--resume", is_flag=True,
+              help="Continue from --checkpoint (starts afresh if the file does not exist).")
+@click.option("--quiet", "-q", is_flag=True, help="No progress bar, no messages.")
+@click.option("--json", "as_json", is_flag=True, help="JSON output.")
+@click.option("--series/--no-series", default=True, show_default=True,
+              help="Include time series and histograms in the JSON output.")
+def dsmc(dim, mass, diameter, density, alpha, chi, packing, heating, noise, temperature, bath,
+         tracer, particles, collisions, burn_in, seed, workers, step, samples, checkpoint,
+         checkpoint_interval, resume, quiet, as_json, series):
+    """Direct Simulation Monte Carlo of the homogeneous inelastic mixture.
+
+    Measures the species temperatures, their ratio T1/T2 with a batch-means
+    error bar, the kurtosis a2 and the velocity distributions.  Example:
+
+      granmix dsmc --dim 3 --mass 1 2 --alpha 0.9 --heating white-noise \\
+          --particles 20000 --collisions 500 --seed 1 --json
+    """
+    from granmix.dsmc import simulate
+    from granmix.mixture import ParameterError
+
+    mixture = mixture_from_options(dim, mass, diameter, density, alpha, chi, packing)
+    heat = heating_from_options(heating, noise, temperature, bath, tracer, mixture.n_species)
+    if resume and checkpoint is None:
+        raise ParameterError("resume: --resume needs --checkpoint FILE")
+    kwargs = {}
+    if step is not None:
+        kwargs["step"] = step
+    result = simulate(mixture, heat, particles=particles, collisions=collisions,
+                      burn_in=burn_in, seed=seed, workers=workers, checkpoint=checkpoint,
+                      checkpoint_interval=checkpoint_interval, resume=resume,
+                      progress=not quiet, samples=samples, **kwargs)
+    if not quiet:
+        for msg in result.messages:
+            click.echo(msg, err=True)
+    if as_json:
+        payload = result.to_dict()
+        if not series:
+            for key in ("time", "temperature_series", "histogram_edges", "histograms",
+                        "gaussian"):
+                payload.pop(key)
+        payload["inputs"] = {"heating": heating, "noise": noise, "temperature": temperature,
+                             **mixture.to_dict()}
+        click.echo(dump_json(payload))
+    else:
+        click.echo(_readable(mixture, heating, result))
+    sys.stdout.flush()
+
+
+def _readable(mixture, heating_name, res) -> str:
+    lines = [f"granmix dsmc: d = {mixture.dim}, heating {heating_name}, "
+             f"{res.particles} particles x {res.replicas} replica(s), seed {res.seed}"]
+    lines.append(f"{'species':>7} {'mass':>10} {'T_i':>12} {'err':>10} {'a2':>10} {'err':>9}")
+    for i in range(mixture.n_species):
+        lines.append(f"{i + 1:>7} {mixture.mass[i]:>10.5g} {res.temperatures[i]:>12.6g} "
+                     f"{res.temperatures_err[i]:>10.2g} {res.a2[i]:>10.4f} "
+                     f"{res.a2_err[i]:>9.1g}")
+    if mixture.n_species >= 2:
+        lines.append(f"temperature ratio T1/T2 = {res.temperature_ratio:.6f} "
+                     f"+- {res.temperature_ratio_err:.2g}")
+    if np.isfinite(res.cooling_rate):
+        lines.append(f"cooling rate zeta = {res.cooling_rate:.6g} +- {res.cooling_rate_err:.2g}")
+    total = int(np.triu(res.collisions).sum())
+    lines.append(f"accepted collisions {total} ({res.collisions_per_particle:.1f} per particle "
+                 f"after burn-in), acceptance {res.acceptance:.3f}")
+    lines.append(f"wall {res.wall_seconds:.2f} s, {res.collisions_per_second / 1e6:.2f} "
+                 "million collisions/s")
+    return "\n".join(lines)
