@@ -301,7 +301,8 @@ def test_corrupt_cache_entry_is_recomputed(tmp_path):
     (0.6652, "0.66", True), (0.2981, "0.29", True), (0.9799, "0.98", True),
     (0.98996, "0.99", True), (0.7007, "0.7", True), (0.9116, "~0.9", True),
     (0.9697, "~0.96", True), (0.6752, "0.66", False), (0.6549, "0.66", False),
-    (0.886, "~0.9", True), (0.88, "~0.9", False), (0.92, "~0.9", False), (0.71, "0.7", True), (0.6449, "0.7", False), (0.8, "0.7", False),
+    (0.886, "~0.9", True), (0.88, "~0.9", False), (0.92, "~0.9", False), (0.71, "0.7", True),
+    (0.6449, "0.7", False), (0.8, "0.7", False),
 ])
 def test_agreement_rule(value, quoted, ok):
     assert agreement(value, quoted)[0] is ok
