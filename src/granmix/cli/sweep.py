@@ -22,6 +22,8 @@ from granmix.mixture import ParameterError
               help="Run DSMC points on this Dask distributed scheduler instead.")
 @click.option("--scheduler-file", "scheduler_file", type=click.Path(dir_okay=False),
               default=None, help="Run DSMC points on the Dask cluster of this scheduler file.")
+@click.option("--connect-timeout", "connect_timeout", type=float, default=30.0, show_default=True,
+              help="Seconds to wait for the Dask scheduler.")
 @click.option("--force", is_flag=True,
               help="If OUT holds the results of another spec, discard them and start afresh.")
 @click.option("--progress/--no-progress", default=True, show_default=True,
@@ -29,7 +31,8 @@ from granmix.mixture import ParameterError
 @click.option("--quiet", "-q", is_flag=True, help="No status lines.")
 @click.option("--engine", default=None, hidden=True,
               help="DSMC function as module:function (testing hook).")
-def sweep(spec, out, csv, workers, scheduler, scheduler_file, force, progress, quiet, engine):
+def sweep(spec, out, csv, workers, scheduler, scheduler_file, connect_timeout, force, progress,
+          quiet, engine):
     """Run the sweep of SPEC (a TOML file) and write an xarray netCDF file.
 
     The theory is solved over the whole grid in vectorised calls; DSMC points
@@ -60,7 +63,8 @@ def sweep(spec, out, csv, workers, scheduler, scheduler_file, force, progress, q
         f"{' x '.join(f'{a.name}[{len(a)}]' for a in parsed.axes) or '(none)'}")
     try:
         ds = run_sweep(parsed, out, workers=workers, scheduler=scheduler,
-                       scheduler_file=scheduler_file, force=force,
+                       scheduler_file=scheduler_file, connect_timeout=connect_timeout,
+                       force=force,
                        progress=progress and not quiet, csv=csv,
                        engine=engine or DEFAULT_ENGINE, log=say)
     except KeyboardInterrupt:

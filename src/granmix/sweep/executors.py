@@ -134,10 +134,10 @@ class DaskExecutor:
 
 
 def make_executor(workers: int | None = None, scheduler: str | None = None,
-                  scheduler_file: str | None = None, client=None):
+                  scheduler_file: str | None = None, client=None, timeout: float = 30.0):
     """The executor asked for: a given Client, a scheduler address or file, or local."""
     if client is not None:
         return DaskExecutor(client, owns=False)
     if scheduler is not None or scheduler_file is not None:
-        return DaskExecutor.connect(scheduler, scheduler_file)
+        return DaskExecutor.connect(scheduler, scheduler_file, timeout=timeout)
     return LocalExecutor(workers)

@@ -82,7 +82,8 @@ def dsmc_tasks(spec: SweepSpec, indices, grid: Grid | None = None) -> list[dict]
 
 
 def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = None,
-              scheduler_file: str | None = None, client=None, force: bool = False,
+              scheduler_file: str | None = None, client=None, connect_timeout: float = 30.0,
+              force: bool = False,
               progress: bool = False, csv=None, engine: str = DEFAULT_ENGINE,
               log=None):
     """Run (or resume) the sweep ``spec`` and write its results to ``out``.
@@ -95,6 +96,7 @@ def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = 
     workers : local processes for DSMC (default: every core this process may use).
     scheduler, scheduler_file, client : run DSMC on an existing Dask cluster
         instead (address ``tcp://HOST:PORT``, a scheduler file, or a Client).
+    connect_timeout : seconds to wait for the scheduler.
     force : discard the results of a different spec in ``out`` instead of refusing.
     progress : show a progress bar on stderr.
     csv : also write a flat table to this path (True: ``out`` with suffix .csv).
@@ -127,8 +129,11 @@ def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = 
             say(f"DSMC: {len(wanted)} points, {len(wanted) - len(missing)} already stored, "
                 f"{len(missing)} to run")
             if missing:
-                _run_dsmc(spec, grid, store, missing, len(wanted), workers, scheduler,
-                          scheduler_file, client, progress, engine, say)
+                executor = make_executor(workers=workers, scheduler=scheduler,
+                                         scheduler_file=scheduler_file, client=client,
+                                         timeout=connect_timeout)
+                _run_dsmc(spec, grid, store, missing, len(wanted), executor, progress, engine,
+                          say)
         ds = assemble(spec, store.load_theory() if spec.theory else None, store.load_points())
         write_netcdf(ds, out)
         if csv:
@@ -136,12 +141,9 @@ def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = 
     return ds
 
 
-def _run_dsmc(spec, grid, store, missing, total, workers, scheduler, scheduler_file, client,
-              progress, engine, say):
+def _run_dsmc(spec, grid, store, missing, total, executor, progress, engine, say):
     from tqdm.auto import tqdm
 
-    executor = make_executor(workers=workers, scheduler=scheduler, scheduler_file=scheduler_file,
-                             client=client)
     say(f"DSMC on {executor.describe()}")
     tasks = dsmc_tasks(spec, missing, grid)
     bar = tqdm(total=total, initial=total - len(missing), unit="point", desc="DSMC points",
