@@ -355,8 +355,9 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
     tally = [candidates, steps done]
     tref = temperatures that set the speed-class edges of the current order.
     Records (per step r): rec_t[r] time, rec_T[r, s] temperatures,
-    rec_q[r, s] = <|v|^4>/<|v|^2>^2, rec_lns[r] = ln of the free-cooling
-    velocity rescaling factor.
+    rec_q[r, s] = <|v|^4>/<|v|^2>^2, rec_lns[r] = f - 1 with f the free-cooling
+    velocity rescaling factor (Haff's law over the step, exact for a kernel
+    homogeneous in the speeds: zeta(T_target) = 2 (f - 1)/dt).
     """
     dim = v.shape[1]
     ns = start.shape[0] - 1
@@ -671,7 +672,7 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
                 c2 += com[c] * com[c]
             tmix = (emix - mtot * c2) / (dim * cur.shape[0])
             scale = math.sqrt(t_target / tmix)
-            lns = math.log(scale)
+            lns = scale - 1.0
         elif mode == 3:
             sd = math.sqrt(t_bath / mass[bath])
             for p in range(start[bath], start[bath + 1]):

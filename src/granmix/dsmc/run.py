@@ -370,7 +370,8 @@ def _combine(mixture, heating, summaries, cfg, seed, particles, workers, message
         ratio, ratio_err = float("nan"), float("nan")
     cooling, cooling_err = float("nan"), float("nan")
     if s0["mode"] == K.MODE_FREE_COOLING:
-        # velocities rescaled by f each step of length dt: zeta = 2 ln f / dt
+        # velocities rescaled by f each step of length dt; with all rates
+        # proportional to sqrt(T), T(t) = (1 + zeta t/2)^-2, so zeta = 2 (f - 1)/dt
         cooling, cooling_err = E.ratio_and_error(2.0 * np.concatenate(blns),
                                                  np.concatenate(bdt))
     n_per = s0["n_per_species"]

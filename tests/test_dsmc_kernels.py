@@ -1,0 +1,105 @@
+"""DSMC building blocks: random numbers, collision rule, pair bookkeeping."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from granmix import Mixture
+from granmix.dsmc import kernels as K
+from granmix.dsmc.engine import pair_constants, split_particles
+
+
+def _rng(seed=1):
+    return K.seed_state(np.random.SeedSequence(seed).generate_state(4, np.uint64))
+
+
+def test_rng_is_reproducible_and_state_owned():
+    a, b = _rng(5), _rng(5)
+    x = K.uniforms(a, 1000)
+    y = K.uniforms(b, 1000)
+    assert np.array_equal(x, y)
+    assert np.array_equal(a, b)
+    # the state advanced: the next draws differ from the first ones
+    assert not np.array_equal(K.uniforms(a, 1000), x)
+    u = K.uniforms(_rng(6), 200_000)
+    assert 0.0 <= u.min() and u.max() < 1.0
+    assert abs(u.mean() - 0.5) < 0.005
+    assert abs(u.var() - 1 / 12) < 0.001
+
+
+def test_ziggurat_normals():
+    z = K.normals(_rng(2), 2_000_000, K.ZIG_X, K.ZIG_R)
+    se = 1 / math.sqrt(z.size)
+    assert abs(z.mean()) < 5 * se
+    assert abs(z.var() - 1) < 5 * math.sqrt(2) * se
+    assert abs((z**4).mean() - 3) < 5 * math.sqrt(96) * se
+    assert abs((z**3).mean()) < 5 * math.sqrt(15) * se
+    # tails beyond the base layer (x > 3.44) are drawn by the tail method
+    frac = np.mean(np.abs(z) > 3.5)
+    expected = math.erfc(3.5 / math.sqrt(2))
+    assert abs(frac - expected) < 5 * math.sqrt(expected / z.size)
+    # a finer check of the layers: the CDF at a few points
+    for x in (-2.0, -0.7, 0.0, 0.3, 1.1, 2.5):
+        cdf = 0.5 * math.erfc(-x / math.sqrt(2))
+        assert abs(np.mean(z < x) - cdf) < 5 * math.sqrt(cdf * (1 - cdf) / z.size)
+
+
+@pytest.mark.parametrize("dim", [2, 3, 4, 5])
+def test_sigma_hat_distribution(dim):
+    """sigma.ghat has density proportional to u (1 - u^2)^((d-3)/2) on [0, 1]."""
+    g = np.linspace(0.3, 1.1, dim)
+    u = K.sample_normal_direction(g, 200_000, _rng(dim), K.ZIG_X, K.ZIG_R)
+    grid = np.linspace(0, 1, 200_001)[1:-1]
+    dens = grid * (1 - grid**2) ** ((dim - 3) / 2)
+    mean = np.sum(grid * dens) / np.sum(dens)
+    mean2 = np.sum(grid**2 * dens) / np.sum(dens)
+    assert 0 <= u.min() and u.max() <= 1 + 1e-12
+    assert abs(u.mean() - mean) < 0.003
+    assert abs((u**2).mean() - mean2) < 0.003
+
+
+@settings(max_examples=60, deadline=None)
+@given(dim=st.integers(2, 5), mp=st.floats(0.1, 10), mq=st.floats(0.1, 10),
+       alpha=st.floats(0.0, 1.0), seed=st.integers(0, 2**32 - 1))
+def test_collision_conserves_momentum_and_dissipates(dim, mp, mq, alpha, seed):
+    rs = np.random.default_rng(seed)
+    vp = rs.normal(size=dim)
+    vq = rs.normal(size=dim)
+    ap = mq / (mp + mq) * (1 + alpha)
+    aq = mp / (mp + mq) * (1 + alpha)
+    vp2, vq2, delta = K.collide_once(vp, vq, ap, aq, _rng(seed + 1), K.ZIG_X, K.ZIG_R)
+    # delta = (sigma.g) sigma with a unit sigma and sigma.g >= 0
+    g = vp - vq
+    sg = math.sqrt(max(delta @ g, 0.0))
+    assert np.isclose(delta @ delta, delta @ g, rtol=1e-9, atol=1e-12)
+    assert np.allclose(mp * vp2 + mq * vq2, mp * vp + mq * vq, rtol=0, atol=1e-12)
+    mu = mp * mq / (mp + mq)
+    e0 = 0.5 * mp * vp @ vp + 0.5 * mq * vq @ vq
+    e1 = 0.5 * mp * vp2 @ vp2 + 0.5 * mq * vq2 @ vq2
+    assert np.isclose(e0 - e1, (1 - alpha**2) * 0.5 * mu * sg**2, rtol=1e-8, atol=1e-12)
+    # the normal relative velocity is reversed and scaled by alpha
+    if sg > 1e-8:
+        sigma = delta / sg
+        assert np.isclose((vp2 - vq2) @ sigma, -alpha * (g @ sigma), rtol=1e-8, atol=1e-10)
+
+
+def test_pair_counting_same_species():
+    """One particle meets its own species at the Boltzmann rate n_i (not a factor 2 off)."""
+    mix = Mixture.binary(2.0, 1.5, 3.0, 0.9, dim=3)
+    counts = split_particles(mix.number_fraction, 4000)
+    assert counts.tolist() == [1000, 3000]
+    pi, pj, pk, ap, aq, volume = pair_constants(mix, counts, -1)
+    beta1 = math.pi / math.gamma(2.0)
+    chi, sig = mix.pair_correlation, mix.pair_diameter
+    for k in range(pi.size):
+        i, j = pi[k], pj[k]
+        # rate at which one given particle of species i meets species j, per unit |g|
+        partners = counts[j] - 1 if i == j else counts[j]
+        per_particle = partners * pk[k]
+        assert np.isclose(per_particle, mix.density[j] * chi[i, j] * sig[i, j] ** 2 * beta1)
+    # momentum weights: m_i ap = m_j aq
+    m = mix.mass
+    assert np.allclose(m[pi] * ap, m[pj] * aq)
