@@ -211,7 +211,7 @@ class Replica:
         self.n_prod = max(1, int(math.ceil(cfg.collisions / cfg.step - 1e-9)))
         self.n_steps = self.n_burn + self.n_prod
         self.record_every = max(1, int(round(cfg.samples / cfg.step)))
-        hist_every = max(1, int(round(10 * self.record_every)))
+        hist_every = max(1, int(round(2.0 / cfg.step)))  # a snapshot every ~2 collisions
         self.ipar = np.array([self.mode, self.bath, hist_every, self.n_burn], dtype=np.int64)
         self.cedges = np.asarray(SPEED_CLASS_EDGES, dtype=float)
         self._scratch = np.empty((int(self.start[-1]), d))
@@ -255,10 +255,10 @@ class Replica:
         t0 = self.initial_temperatures()
         v = K.normals(self.rng, n * d, K.ZIG_X, K.ZIG_R).reshape(n, d)
         for s in range(ns):
-            v[self.start[s]:self.start[s + 1]] *= math.sqrt(t0[s] / self.mass[s])
-        if self.mode != K.MODE_BATH:
-            w = np.repeat(self.mass, self.counts_per_species)
-            v -= (w[:, None] * v).sum(axis=0) / w.sum()
+            # each species at rest on average and exactly at its initial temperature
+            blk = v[self.start[s]:self.start[s + 1]]
+            blk -= blk.mean(axis=0)
+            blk *= math.sqrt(t0[s] * d * blk.shape[0] / (self.mass[s] * np.sum(blk * blk)))
         self.v = np.ascontiguousarray(v)
         self.vmax2 = np.zeros(ns)
         self.temps = np.zeros(ns)

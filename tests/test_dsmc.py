@@ -1,0 +1,200 @@
+"""DSMC physics against exact results and the Gaussian theory (short runs).
+
+Tolerances: 3 standard errors plus, where the theory is the Gaussian
+approximation, its own accuracy at alpha = 0.9 (TOL_GAUSS, relative): the
+velocity distributions carry a2 ~ 0.01 and the measured ratios differ from
+the Gaussian theory by up to ~0.4 % in 3D and ~1 % for 2D free cooling
+(docs/dsmc.md).
+"""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from granmix import ElasticBath, FreeCooling, GaussianThermostat, Mixture, ParameterError, WhiteNoise
+from granmix.dsmc import DSMCResult, simulate
+from granmix.theory import collision_frequency, steady_state
+
+TOL_GAUSS = 0.006
+
+
+def _close(value, err, target, rel_sys=0.0):
+    return abs(value - target) <= 3 * err + rel_sys * abs(target)
+
+
+def test_elastic_mixture_relaxes_to_equipartition_and_maxwellian():
+    mix = Mixture.binary(3.0, 1.5, 1.0, 1.0, dim=3)
+    res = simulate(mix, None, particles=10000, collisions=200, burn_in=30, seed=4,
+                   initial_temperatures=[0.4, 1.6])
+    # energy is conserved: mixture temperature stays at the initial (0.4 + 1.6)/2
+    series = res.temperature_series
+    assert np.allclose(series.mean(axis=1), 1.0, rtol=1e-9)
+    assert series[0, 0] < 0.85 and series[0, 1] > 1.15        # started out of equipartition
+    assert _close(res.temperature_ratio, res.temperature_ratio_err, 1.0)
+    assert res.temperature_ratio_err < 0.01
+    assert np.all(np.abs(res.a2) <= 3 * res.a2_err + 0.002)
+    # histogram of c = v_x/v0 matches the Gaussian exp(-c^2)/sqrt(pi)
+    assert np.max(np.abs(res.histograms - res.gaussian)) < 0.015
+    assert isinstance(res, DSMCResult)
+
+
+def test_elastic_2d_energy_and_momentum_conserved():
+    mix = Mixture.binary(2.0, 1.0, 1.0, 1.0, dim=2)
+    res = simulate(mix, None, particles=4000, collisions=50, burn_in=0, seed=2,
+                   initial_temperatures=[2.0, 0.5])
+    assert np.allclose(res.temperature_series.mean(axis=1), 1.25, rtol=1e-9)
+    assert _close(res.temperature_ratio, res.temperature_ratio_err, 1.0)
+
+
+def test_collision_counts_match_gaussian_rates():
+    """Accepted collisions per unit time match nu_i (absolute time units)."""
+    mix = Mixture.binary(2.0, 1.3, 2.0, 1.0, dim=3)
+    res = simulate(mix, None, particles=6000, collisions=40, burn_in=0, seed=8)
+    c = res.collisions
+    n = np.array([2000, 4000])
+    t_total = res.time[-1]
+    nu = collision_frequency(mix, np.ones(2))
+    # per particle of species i: c_ii*2 + c_ij collisions
+    per_particle = np.array([2 * c[0, 0] + c[0, 1], 2 * c[1, 1] + c[0, 1]]) / n
+    assert np.allclose(per_particle / t_total, nu, rtol=0.02)
+    # and the pair split: i-j collisions N_i nu_ij, i-i collisions N_i nu_ii / 2
+    chi_sig = mix.pair_correlation * mix.pair_diameter**2 * math.pi  # beta_1 = pi in 3D
+    mean_g = np.sqrt(2 / mix.mass[:, None] + 2 / mix.mass[None, :]) * 2 / math.sqrt(math.pi)
+    nu_ij = chi_sig * mean_g * mix.density[None, :]
+    expected = np.array([[n[0] * nu_ij[0, 0] / 2, n[0] * nu_ij[0, 1]],
+                         [n[0] * nu_ij[0, 1], n[1] * nu_ij[1, 1] / 2]]) * t_total
+    assert np.allclose(c, expected, rtol=0.03)
+
+
+@pytest.mark.parametrize("alpha", [0.5, 0.8])
+def test_monodisperse_white_noise_a2_van_noije_ernst(alpha):
+    d = 3
+    mix = Mixture.create([1.0], [1.0], [1.0], alpha, dim=d)
+    res = simulate(mix, WhiteNoise(), particles=20000, collisions=200, burn_in=20, seed=5)
+    a2_vne = 16 * (1 - alpha) * (1 - 2 * alpha**2) / (
+        73 + 56 * d - 3 * alpha * (35 + 8 * d) + 30 * alpha**2 * (1 - alpha))
+    # first-Sonine accuracy: about 10 % of a2 near alpha = 0.5, plus the error bar
+    assert abs(res.a2[0] - a2_vne) <= 3 * res.a2_err[0] + 0.15 * abs(a2_vne) + 0.001
+    # and the absolute temperature matches the Gaussian balance m xi0^2 = L
+    th = steady_state(mix, WhiteNoise())
+    assert _close(res.temperatures[0], res.temperatures_err[0], th.temperatures[0],
+                  rel_sys=0.02)
+    assert math.isnan(res.temperature_ratio)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_white_noise_binary_matches_theory(dim):
+    mix = Mixture.binary(2.0, 1.0, 1.0, 0.9, dim=dim)
+    res = simulate(mix, WhiteNoise(), particles=20000, collisions=200, burn_in=20, seed=11)
+    th = steady_state(mix, WhiteNoise())
+    assert _close(res.temperature_ratio, res.temperature_ratio_err, th.temperature_ratio,
+                  TOL_GAUSS)
+    for i in range(2):  # absolute temperatures: the Boltzmann equation's time units
+        assert _close(res.temperatures[i], res.temperatures_err[i], th.temperatures[i],
+                      TOL_GAUSS)
+    assert 0.5 < res.collisions_per_particle / 200 < 1.5
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_free_cooling_binary_matches_theory(dim):
+    mix = Mixture.binary(2.0, 1.0, 1.0, 0.9, dim=dim)
+    res = simulate(mix, FreeCooling(), particles=20000, collisions=200, burn_in=20, seed=12)
+    th = steady_state(mix, FreeCooling())
+    tol = TOL_GAUSS if dim == 3 else 2.5 * TOL_GAUSS
+    assert _close(res.temperature_ratio, res.temperature_ratio_err, th.temperature_ratio, tol)
+    # scaled to mixture temperature 1
+    x = mix.number_fraction
+    assert np.isclose(np.sum(x * res.temperatures), 1.0, rtol=1e-9)
+    # the cooling rate, with the first Sonine correction (1 + 3 a2/16) at most ~1 %
+    assert _close(res.cooling_rate, res.cooling_rate_err, th.cooling_rates[0], 0.012)
+
+
+def test_elastic_bath_matches_biben_cubic():
+    mix = Mixture.create([1.0, 2.0], [1.0, 1.0], [1.0, 1.0], {"11": 0.9, "22": 1.0, "12": 1.0})
+    res = simulate(mix, ElasticBath(bath=1, temperature=1.5), particles=20000,
+                   collisions=200, burn_in=20, seed=13)
+    th = steady_state(mix, ElasticBath(bath=1, temperature=1.5))
+    assert _close(res.temperature_ratio, res.temperature_ratio_err, th.temperature_ratio,
+                  TOL_GAUSS)
+    assert abs(res.temperatures[1] - 1.5) < 0.01
+    # bath-bath pairs are not simulated (the bath is a fixed Maxwellian)
+    assert res.collisions[1, 1] == 0 and res.collisions[0, 1] > 0
+
+
+def test_bmcsl_finite_packing_matches_theory():
+    mix = Mixture.binary(2.0, 1.5, 1.0, 0.9, dim=3, correlation="bmcsl", packing=0.2)
+    assert mix.pair_correlation[0, 0] > 1.5
+    res = simulate(mix, WhiteNoise(), particles=20000, collisions=200, burn_in=20, seed=14)
+    th = steady_state(mix, WhiteNoise())
+    assert _close(res.temperature_ratio, res.temperature_ratio_err, th.temperature_ratio,
+                  TOL_GAUSS)
+    for i in range(2):
+        assert _close(res.temperatures[i], res.temperatures_err[i], th.temperatures[i],
+                      TOL_GAUSS)
+
+
+def test_same_seed_same_result_bit_for_bit():
+    mix = Mixture.binary(2.0, 1.0, 1.0, 0.9, dim=3)
+    a = simulate(mix, WhiteNoise(), particles=3000, collisions=30, burn_in=5, seed=21)
+    b = simulate(mix, WhiteNoise(), particles=3000, collisions=30, burn_in=5, seed=21)
+    c = simulate(mix, WhiteNoise(), particles=3000, collisions=30, burn_in=5, seed=22)
+    assert json.dumps(a.physics()) == json.dumps(b.physics())
+    assert json.dumps(a.physics()) != json.dumps(c.physics())
+
+
+def test_two_workers_combine_replicas():
+    mix = Mixture.binary(2.0, 1.0, 1.0, 0.9, dim=3)
+    res = simulate(mix, WhiteNoise(), particles=5000, collisions=100, burn_in=10, seed=3,
+                   workers=2)
+    assert res.replicas == 2 and res.workers == 2
+    th = steady_state(mix, WhiteNoise())
+    assert _close(res.temperature_ratio, res.temperature_ratio_err, th.temperature_ratio,
+                  TOL_GAUSS)
+    # each replica ran collisions/workers per particle
+    assert 40 < res.collisions_per_particle < 60
+    assert np.isfinite(res.temperature_ratio_err) and res.temperature_ratio_err > 0
+
+
+def test_to_dict_is_json_ready():
+    mix = Mixture.binary(2.0, 1.0, 1.0, 0.9, dim=2)
+    res = simulate(mix, WhiteNoise(), particles=2000, collisions=10, burn_in=2, seed=1)
+    d = res.to_dict()
+    text = json.dumps(d)
+    for key in ("temperature_ratio", "temperature_ratio_err", "temperatures",
+                "temperatures_err", "a2", "a2_err", "collisions", "wall_seconds",
+                "collisions_per_second", "seed", "particles", "time", "temperature_series",
+                "histograms", "gaussian", "histogram_edges"):
+        assert key in d
+    assert json.loads(text)["seed"] == 1
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    ({"particles": 1}, "particles"),
+    ({"particles": 2.5}, "particles"),
+    ({"collisions": 0}, "collisions"),
+    ({"burn_in": -1}, "burn_in"),
+    ({"workers": 0}, "workers"),
+    ({"seed": -3}, "seed"),
+    ({"step": 0}, "step"),
+    ({"samples": -1}, "samples"),
+    ({"checkpoint_interval": 0}, "checkpoint_interval"),
+])
+def test_bad_parameters_name_themselves(kwargs, name):
+    mix = Mixture.binary(2.0, 1.0, 1.0, 0.9)
+    with pytest.raises(ParameterError, match=f"^{name}:"):
+        simulate(mix, WhiteNoise(), **kwargs)
+
+
+def test_unsupported_heating_and_batched_mixture():
+    mix = Mixture.binary(2.0, 1.0, 1.0, 0.9)
+    with pytest.raises(ParameterError, match="^heating:"):
+        simulate(mix, GaussianThermostat())
+    with pytest.raises(ParameterError, match="^heating:"):
+        simulate(mix, "white-noise")
+    batch = Mixture.binary(np.array([2.0, 3.0]), 1.0, 1.0, 0.9)
+    with pytest.raises(ParameterError, match="^mixture:"):
+        simulate(batch, WhiteNoise())
+    with pytest.raises(ParameterError, match="^particles:"):
+        simulate(Mixture.binary(2.0, 1.0, 1e-4, 0.9), WhiteNoise(), particles=1000)
