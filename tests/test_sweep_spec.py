@@ -213,3 +213,36 @@ def test_cli_bad_spec_is_one_line_exit_2(tmp_path, capsys):
     assert re.fullmatch(rf"Error: {re.escape(str(path))}:12: alpha: restitution coefficients "
                         r"must lie in \[0, 1\], got 1\.5", err), err
     assert not (tmp_path / "r.nc").exists()
+
+
+def test_grid_arrays_equal_point_inputs():
+    text = textwrap.dedent("""\
+        [mixture]
+        material_density_ratio = 2.0
+        density = [1, 3]
+        alpha = 0.9
+        packing = 0.1
+        chi = "boltzmann"
+        [heating]
+        name = "elastic-bath"
+        [axes]
+        size_ratio = {log = [1, 3, 3]}
+        alpha12 = [0.7, 1.0]
+        dim = [2, 3]
+        temperature = [1.0, 2.0]
+        """)
+    spec = parse_spec(text)
+    grid = Grid(spec)
+    arrays = grid.arrays()
+    groups = grid.groups()
+    assert len(groups) == 4  # dim x temperature
+    assert sorted(i for _, idx, _, _ in groups for i in idx) == list(range(spec.n_points))
+    for i in range(spec.n_points):
+        inp = grid.inputs(i)
+        for key in ("mass", "diameter", "density", "alpha"):
+            assert np.array_equal(arrays[key][i], np.asarray(inp[key])), (i, key)
+        assert arrays["packing"][i] == inp["packing"]
+    mixture, heating = grid.point(spec.n_points - 1)
+    np.testing.assert_allclose(mixture.mass, [1.0, 2.0 * 27.0])
+    assert heating.temperature == 2.0 and heating.bath == 1
+    np.testing.assert_allclose(mixture.packing, 0.1)

@@ -24,6 +24,9 @@ __all__ = ["Grid", "point_inputs", "build_point", "build_heating"]
 #: heatings the DSMC engine runs (granmix.dsmc.simulate)
 DSMC_HEATINGS = ("white-noise", "free-cooling", "elastic-bath")
 
+#: parameters that split the theory into separately solved groups
+_GROUP_KEYS = ("dim", "chi", "heating", "noise", "temperature", "bath", "tracer")
+
 _SPECIES = re.compile(r"^(mass|diameter|density)([1-9][0-9]*)$")
 _PAIR = re.compile(r"^alpha([1-9])([1-9])$")
 
@@ -141,27 +144,78 @@ class Grid:
         return build_point(self.inputs(index))
 
     # -------------------------------------------------------------- theory
+    def arrays(self) -> dict:
+        """The species arrays of every point at once, flat over the grid.
+
+        {"mass", "diameter", "density": (P, N), "alpha": (P, N, N), "packing":
+        (P,) or None}, computed as :func:`point_inputs` does point by point.
+        """
+        spec, n = self.spec, self.n_species
+        size = spec.n_points
+        where = np.unravel_index(np.arange(size), self.shape) if self.shape else ()
+        pos = {a.name: i for i, a in enumerate(spec.axes)}
+        keys = list(spec.fixed) + [a.name for a in spec.axes]
+
+        def value(key):
+            if key in pos:
+                ax = spec.axes[pos[key]]
+                return np.asarray(ax.values)[where[pos[key]]]
+            return np.full(size, spec.fixed[key])
+
+        def species(key):
+            base = np.asarray(spec.fixed.get(key, [1.0] * n), dtype=float)
+            return np.array(np.broadcast_to(base, (size, n)))
+
+        mass, diameter, density = species("mass"), species("diameter"), species("density")
+        dim = value("dim") if "dim" in keys else np.full(size, 3)
+        if "size_ratio" in keys:
+            diameter[:, 1] = diameter[:, 0] * value("size_ratio")
+        if "density_ratio" in keys:
+            density[:, 1] = density[:, 0] * value("density_ratio")
+        if "mass_ratio" in keys:
+            mass[:, 1] = mass[:, 0] * value("mass_ratio")
+        alpha = np.empty((size, n, n))
+        alpha[...] = (value("alpha") if "alpha" in keys else np.ones(size))[:, None, None]
+        for key in keys:
+            m = _SPECIES.match(key)
+            if m:
+                {"mass": mass, "diameter": diameter, "density": density}[m.group(1)][
+                    :, int(m.group(2)) - 1] = value(key)
+            m = _PAIR.match(key)
+            if m:
+                i, j = int(m.group(1)) - 1, int(m.group(2)) - 1
+                alpha[:, i, j] = alpha[:, j, i] = value(key)
+        if "material_density_ratio" in keys:
+            mass[:, 1] = (mass[:, 0] * value("material_density_ratio")
+                          * (diameter[:, 1] / diameter[:, 0]) ** dim.astype(float))
+        packing = value("packing").astype(float) if "packing" in keys else None
+        return {"mass": mass, "diameter": diameter, "density": density, "alpha": alpha,
+                "packing": packing}
+
     def groups(self):
-        """[(inputs of the first point, flat indices, batched Mixture, heating)]."""
-        buckets: dict = {}
-        for index in range(self.spec.n_points):
-            inp = self.inputs(index)
-            h = inp["heating"]
-            key = (inp["dim"], inp["chi"], inp["packing"] is None, h["name"],
-                   repr(sorted(h["options"].items())))
-            buckets.setdefault(key, []).append((index, inp))
+        """[(inputs of the group's first point, flat indices, batched Mixture, heating)].
+
+        Points are grouped by the values of the axes that cannot be batched
+        (dim, chi, the heating and its options); one Mixture holds each group.
+        """
+        spec = self.spec
+        size = spec.n_points
+        where = np.unravel_index(np.arange(size), self.shape) if self.shape else ()
+        cats = [i for i, a in enumerate(spec.axes) if a.name in _GROUP_KEYS]
+        if cats:
+            gid = np.ravel_multi_index([where[i] for i in cats],
+                                       [len(spec.axes[i]) for i in cats])
+        else:
+            gid = np.zeros(size, dtype=np.int64)
+        arrays = self.arrays()
         out = []
-        for members in buckets.values():
-            indices = np.array([i for i, _ in members], dtype=np.int64)
-            inps = [inp for _, inp in members]
-            first = inps[0]
+        for g in np.unique(gid):
+            indices = np.flatnonzero(gid == g).astype(np.int64)
+            first = self.inputs(int(indices[0]))
             try:
-                packing = (None if first["packing"] is None
-                           else np.array([x["packing"] for x in inps]))
-                mixture = Mixture.create(np.array([x["mass"] for x in inps]),
-                                         np.array([x["diameter"] for x in inps]),
-                                         np.array([x["density"] for x in inps]),
-                                         np.array([x["alpha"] for x in inps]),
+                packing = None if arrays["packing"] is None else arrays["packing"][indices]
+                mixture = Mixture.create(arrays["mass"][indices], arrays["diameter"][indices],
+                                         arrays["density"][indices], arrays["alpha"][indices],
                                          dim=first["dim"], correlation=first["chi"],
                                          packing=packing)
                 heating = build_heating(first["heating"])
