@@ -78,6 +78,7 @@ def test_hash_ignores_layout_not_values():
     spec = parse_spec(GOOD)
     relaid = GOOD.replace("[mixture]", "# a comment\n[mixture]  # fixed").replace(" = ", "=")
     assert parse_spec(relaid).hash == spec.hash
+    assert parse_spec(GOOD.replace('title = "t"', 'title = "other"')).hash == spec.hash
     assert parse_spec(GOOD.replace("noise = 2.0", "noise = 2.5")).hash != spec.hash
 
 

@@ -56,6 +56,8 @@ def select_values(ds, x, hue=None, select=None):
     Returns (sub-dataset with dims x [and hue], {axis: value held fixed}).
     """
     axes = _axes_of(ds)
+    if not axes:
+        raise ParameterError("x: this sweep has no axes to plot against")
     select = dict(select or {})
     if x not in axes:
         raise ParameterError(f"x: {x!r} is not an axis of this sweep (axes: {', '.join(axes)})")

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 from collections.abc import Callable, Iterable, Iterator
 
 __all__ = ["LocalExecutor", "DaskExecutor", "make_executor", "default_workers"]
@@ -24,6 +25,11 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
+def _ignore_interrupt():
+    """Worker processes leave Ctrl-C to the parent, which stops them."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 class LocalExecutor:
     """Local processes (``spawn``), or this process when ``workers == 1``."""
 
@@ -34,8 +40,11 @@ class LocalExecutor:
 
             raise ParameterError(f"workers: must be >= 1, got {self.workers}")
 
-    def describe(self) -> str:
-        return f"{self.workers} local process{'es' if self.workers > 1 else ''}"
+    def describe(self, n_tasks: int | None = None) -> str:
+        used = self.workers if n_tasks is None else max(1, min(self.workers, n_tasks))
+        if used == 1:
+            return "this process"
+        return f"{used} local processes"
 
     def run(self, fn: Callable, tasks: list, *args) -> Iterator[tuple]:
         tasks = list(tasks)
@@ -48,7 +57,8 @@ class LocalExecutor:
         from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
         pool = ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)),
-                                   mp_context=multiprocessing.get_context("spawn"))
+                                   mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_ignore_interrupt)
         futures = {}
         clean = False
         try:
@@ -102,7 +112,7 @@ class DaskExecutor:
                 from None
         return cls(client, owns=True)
 
-    def describe(self) -> str:
+    def describe(self, n_tasks: int | None = None) -> str:
         try:
             n = len(self.client.scheduler_info()["workers"])
         except Exception:  # pragma: no cover - informational only

@@ -144,7 +144,7 @@ def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = 
 def _run_dsmc(spec, grid, store, missing, total, executor, progress, engine, say):
     from tqdm.auto import tqdm
 
-    say(f"DSMC on {executor.describe()}")
+    say(f"DSMC on {executor.describe(len(missing))}")
     tasks = dsmc_tasks(spec, missing, grid)
     bar = tqdm(total=total, initial=total - len(missing), unit="point", desc="DSMC points",
                file=sys.stderr, disable=not progress, dynamic_ncols=True, smoothing=0.1)

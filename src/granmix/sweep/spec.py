@@ -195,7 +195,8 @@ class SweepSpec:
     axes : the grid axes in spec order.
     theory, method : whether (and how) the kinetic theory is solved.
     dsmc : :class:`DSMCSettings` or None.
-    hash : hex digest of the canonical spec (comments and layout do not count).
+    hash : hex digest of the canonical spec (comments, layout, title and
+        description do not count).
     """
 
     source: str
@@ -365,7 +366,9 @@ class _Checker:
         axes = self.axes(data.get("axes", {}), fixed, n)
         theory, method, dsmc = self.compute(data.get("compute", {}), axes)
         self.mechanisms(fixed, axes, n)
-        digest = hashlib.sha256(_canonical(data).encode()).hexdigest()[:16]
+        # the title and description do not change any number: not hashed
+        hashed = {k: v for k, v in data.items() if k not in ("title", "description")}
+        digest = hashlib.sha256(_canonical(hashed).encode()).hexdigest()[:16]
         spec = SweepSpec(source=self.source, text=self.text, data=data, fixed=fixed,
                          axes=tuple(axes), theory=theory, method=method, dsmc=dsmc, hash=digest,
                          origins=self.origins)
