@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import logging
 
+import distributed
 import pytest
 import xarray as xr
 
@@ -15,8 +16,6 @@ from granmix.cli import main
 from granmix.sweep import open_results, parse_spec, run_sweep
 
 from test_sweep import SPEC, physics
-
-distributed = pytest.importorskip("distributed")
 
 
 @pytest.fixture(scope="module")
@@ -62,3 +61,12 @@ def test_unreachable_scheduler_is_a_parameter_error(tmp_path, capsys):
               "tcp://127.0.0.1:9", "--connect-timeout", "2", "--no-progress", "-q"])
     assert info.value.code == 2
     assert capsys.readouterr().err.startswith("Error: scheduler: cannot reach")
+
+
+def test_workers_with_another_granmix_version_are_refused(cluster, tmp_path, monkeypatch):
+    import granmix
+
+    monkeypatch.setattr(granmix, "__version__", "0.0.dev-other")
+    spec = parse_spec(SPEC, source="small.toml")
+    with pytest.raises(granmix.ParameterError, match="scheduler: 2 worker.*run granmix"):
+        run_sweep(spec, tmp_path / "v.nc", scheduler=cluster.scheduler_address)

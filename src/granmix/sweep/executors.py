@@ -125,6 +125,7 @@ class DaskExecutor:
         tasks = list(tasks)
         if not tasks:
             return
+        self.check_versions()
         futures = [self.client.submit(fn, task, *args, pure=False,
                                       key=f"granmix-sweep-{task.get('key', i)}")
                    for i, task in enumerate(tasks)]
@@ -138,9 +139,28 @@ class DaskExecutor:
             if not done:
                 self.client.cancel(futures)
 
+    def check_versions(self):
+        """Refuse workers that run another granmix version (the numbers could differ)."""
+        from granmix import __version__
+        from granmix.mixture import ParameterError
+
+        versions = self.client.run(_granmix_version)
+        other = {addr: v for addr, v in versions.items() if v != __version__}
+        if other:
+            addr, version = next(iter(other.items()))
+            raise ParameterError(f"scheduler: {len(other)} worker(s) run granmix {version} "
+                                 f"(e.g. {addr}), this is granmix {__version__}; install the "
+                                 f"same version on the cluster")
+
     def close(self):
         if self.owns:
             self.client.close()
+
+
+def _granmix_version():
+    from granmix import __version__
+
+    return __version__
 
 
 def make_executor(workers: int | None = None, scheduler: str | None = None,
