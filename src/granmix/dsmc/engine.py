@@ -278,7 +278,7 @@ class Replica:
         self.rec_lns = np.zeros(self.n_steps)
         self.counts_burn = np.zeros((ns, ns), dtype=np.int64)
         self.progress = np.zeros(1, dtype=np.int64)  # steps done
-        self.wall = np.zeros(1)  # wall seconds spent (not part of the physics)
+        self.wall = np.zeros(2)  # wall and CPU seconds spent (not part of the physics)
 
     @property
     def steps_done(self) -> int:

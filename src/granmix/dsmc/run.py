@@ -51,6 +51,9 @@ class DSMCResult:
     wall_seconds, collisions_per_second : compute wall time (summed over the
         sessions of a resumed run, max over parallel workers) and accepted
         collisions per second of it (all workers together).
+    cpu_seconds, collisions_per_cpu_second : CPU time of the kernels (summed
+        over workers) and accepted collisions per CPU second, the per-core
+        throughput even on a loaded machine.
     cooling_rate, cooling_rate_err : free cooling only, zeta at the reported
         mixture temperature [1/time]; NaN otherwise.
     time, temperature_series : (n,) and (n, N) time series of replica 0
@@ -72,6 +75,8 @@ class DSMCResult:
     acceptance: float
     wall_seconds: float
     collisions_per_second: float
+    cpu_seconds: float
+    collisions_per_cpu_second: float
     seed: int
     particles: int
     workers: int
@@ -107,7 +112,8 @@ class DSMCResult:
     def physics(self) -> dict:
         """The fields a rerun with the same seed reproduces bit for bit."""
         d = self.to_dict()
-        for name in ("wall_seconds", "collisions_per_second", "resumed", "messages"):
+        for name in ("wall_seconds", "collisions_per_second", "cpu_seconds",
+                     "collisions_per_cpu_second", "resumed", "messages"):
             d.pop(name)
         return d
 
@@ -159,9 +165,11 @@ def _run_replica(cfg: Config, checkpoint, checkpoint_interval, resume, report=No
     chunk = 1
     while not rep.done:
         t0 = time.perf_counter()
+        c0 = time.process_time()
         ran = rep.advance(chunk)
         dt = time.perf_counter() - t0
         rep.wall[0] += dt
+        rep.wall[1] += time.process_time() - c0
         if dt < _CHUNK_SECONDS / 2:
             chunk = min(chunk * 2, 1 << 20)
         elif dt > _CHUNK_SECONDS * 2 and chunk > 1:
@@ -184,7 +192,8 @@ def _summary(rep: Replica) -> dict:
     return {
         "rec_t": rep.rec_t, "rec_T": rep.rec_T, "rec_q": rep.rec_q, "rec_lns": rep.rec_lns,
         "counts": rep.counts, "counts_burn": rep.counts_burn, "tally": rep.tally,
-        "hist": rep.hist, "wall": float(rep.wall[0]), "n_burn": rep.n_burn,
+        "hist": rep.hist, "wall": float(rep.wall[0]), "cpu": float(rep.wall[1]),
+        "n_burn": rep.n_burn,
         "record_every": rep.record_every, "n_per_species": rep.counts_per_species,
         "bath": rep.bath, "mode": rep.mode,
     }
@@ -345,6 +354,7 @@ def _combine(mixture, heating, summaries, cfg, seed, particles, workers, message
     hist = np.zeros((ns, HIST_BINS))
     candidates = 0
     wall = 0.0
+    cpu = 0.0
     for s in summaries:
         T = s["rec_T"][n_burn:]
         q = s["rec_q"][n_burn:]
@@ -360,6 +370,7 @@ def _combine(mixture, heating, summaries, cfg, seed, particles, workers, message
         hist += s["hist"]
         candidates += int(s["tally"][0])
         wall = max(wall, s["wall"])
+        cpu += s["cpu"]
     bT = np.concatenate(bT)
     bq = np.concatenate(bq)
     temps, temps_err = E.mean_and_error(bT)
@@ -398,7 +409,8 @@ def _combine(mixture, heating, summaries, cfg, seed, particles, workers, message
         temperatures=temps, temperatures_err=temps_err, a2=a2, a2_err=a2_err,
         collisions=sym, collisions_per_particle=float(cpp), candidates=candidates,
         acceptance=accepted / max(candidates, 1), wall_seconds=float(wall),
-        collisions_per_second=accepted / wall, seed=seed, particles=particles,
+        collisions_per_second=accepted / wall, cpu_seconds=float(cpu),
+        collisions_per_cpu_second=accepted / max(cpu, 1e-12), seed=seed, particles=particles,
         workers=workers, replicas=len(summaries), burn_in=cfg.burn_in, step=cfg.step,
         heating="none" if heating is None else heating.name, dim=d,
         cooling_rate=float(cooling), cooling_rate_err=float(cooling_err),
