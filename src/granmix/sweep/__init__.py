@@ -5,15 +5,37 @@
 runs DSMC at the chosen points on local processes or a Dask cluster, stores
 each finished point at once (:mod:`granmix.sweep.store`) and writes an
 xarray Dataset to netCDF (:mod:`granmix.sweep.assemble`).  See docs/sweep.md.
+
+The names are imported on first use, so that worker processes, which only
+need :func:`evaluate_point`, do not import xarray.
 """
 
-from granmix.sweep.assemble import assemble, open_results, write_csv, write_netcdf
-from granmix.sweep.grid import Grid, build_point, point_inputs
-from granmix.sweep.runner import DEFAULT_ENGINE, evaluate_point, run_sweep
-from granmix.sweep.spec import Axis, DSMCSettings, SpecError, SweepSpec, load_spec, parse_spec
-from granmix.sweep.store import PointStore, StoreError, store_path
+from __future__ import annotations
 
-__all__ = ["load_spec", "parse_spec", "SweepSpec", "Axis", "DSMCSettings", "SpecError",
-           "Grid", "build_point", "point_inputs", "run_sweep", "evaluate_point",
-           "DEFAULT_ENGINE", "PointStore", "StoreError", "store_path", "assemble",
-           "open_results", "write_netcdf", "write_csv"]
+import importlib
+
+_WHERE = {
+    "load_spec": "spec", "parse_spec": "spec", "SweepSpec": "spec", "Axis": "spec",
+    "DSMCSettings": "spec", "SpecError": "spec",
+    "Grid": "grid", "build_point": "grid", "point_inputs": "grid",
+    "run_sweep": "runner", "evaluate_point": "runner", "DEFAULT_ENGINE": "runner",
+    "PointStore": "store", "StoreError": "store", "store_path": "store",
+    "assemble": "assemble", "open_results": "assemble", "write_netcdf": "assemble",
+    "write_csv": "assemble",
+}
+
+__all__ = list(_WHERE)
+
+
+def __getattr__(name):
+    try:
+        module = _WHERE[name]
+    except KeyError:
+        raise AttributeError(f"module 'granmix.sweep' has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(f"granmix.sweep.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))
