@@ -13,7 +13,8 @@ from granmix.mixture import ParameterError
 @click.command()
 @click.argument("spec", type=click.Path(dir_okay=False))
 @click.option("--out", "out", type=click.Path(dir_okay=False), default=None,
-              help="netCDF file to write (default: SPEC with suffix .nc). Finished points "
+              help="netCDF file to write (default: SPEC's name with suffix .nc, in the current "
+                   "folder). Finished points "
                    "are kept in OUT.points/ so that a rerun resumes.")
 @click.option("--csv", "csv", is_flag=True, help="Also write a flat table, OUT with suffix .csv.")
 @click.option("--workers", type=int, default=None,
@@ -53,7 +54,7 @@ def sweep(spec, out, csv, workers, scheduler, scheduler_file, connect_timeout, f
     if workers is not None and workers < 1:
         raise ParameterError(f"workers: must be >= 1, got {workers}")
     parsed = load_spec(spec)
-    out = Path(out) if out is not None else Path(spec).with_suffix(".nc")
+    out = Path(out) if out is not None else Path(Path(spec).stem + ".nc")
 
     def say(line):
         if not quiet:
