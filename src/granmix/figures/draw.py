@@ -52,7 +52,7 @@ def draw(spec: FigureSpec) -> Figure:
             ax.errorbar([band.x], [mid], yerr=[half], fmt="none", label=band.label,
                         **band.style)
         for x, y, text in panel.annotations:
-            ax.text(x, y, text, fontsize=8,
+            ax.text(x, y, text, fontsize=7,
                     bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8, "pad": 1})
         ax.set_xlabel(panel.xlabel)
         ax.set_ylabel(panel.ylabel)

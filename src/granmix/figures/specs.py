@@ -110,8 +110,8 @@ def figure2(quick: bool = False) -> FigureSpec:
                 dsmc_style={"marker": marker, "color": GREYS[g],
                             "markerfacecolor": "white" if marker != "+" else GREYS[g]}))
     # label each group of three curves just above its top curve, at the left
-    notes = [(0.02, float(theory_gamma("white-noise", mass, 1.0, 3.0, 0.03, 0.03, 0.03)[0]) + 0.03,
-              rf"$m_2/m_1 = {mass:g}$") for mass in (2.0, 3.0, 5.0)]
+    notes = [(0.325, float(theory_gamma("white-noise", mass, 1.0, 3.0, 0.36, 0.36, 0.36)[0])
+              + 0.03, rf"$m_2/m_1 = {mass:g}$") for mass in (2.0, 3.0, 5.0)]
     return FigureSpec(
         2, "equal_alpha",
         "Equal restitution coefficients and sizes: theory (lines) and DSMC (symbols)",
@@ -119,7 +119,7 @@ def figure2(quick: bool = False) -> FigureSpec:
          "Top three curves m2/m1 = 2, middle three 3, bottom three 5; n2/n1 = 3 (squares, "
          "dashed), 1 (pluses, continuous), 1/3 (circles, dot-dashed)."),
         [Panel("", "", xlabel=ALPHA_LABEL, ylabel=GAMMA_LABEL, x_name="alpha", curves=curves,
-               xlim=(0.0, 1.0), legend={"loc": "lower right"},
+               xlim=(0.0, 1.0), legend={"loc": "upper left"},
                annotations=notes)])
 
 
