@@ -89,6 +89,7 @@ def test_kill_9_then_resume_every_point_once(tmp_path):
     assert f"{len(first)} already stored, {spec.n_points - len(first)} to run" in again.stderr
 
     assert store.done() == set(range(spec.n_points))
+    assert not [p for p in store.root.iterdir() if p.name.endswith(".tmp")]
     # points stored before the kill were not computed again
     assert {i: store.load_point(i)["run"] for i in first} == first_runs
     counts = collections.Counter(_stored(store.events()))

@@ -66,6 +66,7 @@ class PointStore:
         root.mkdir(parents=True, exist_ok=True)
         store._acquire()
         try:
+            store.remove_partial_writes()
             old = store.stored_hash()
             if old is None and out.exists():
                 old = _output_hash(out)
@@ -114,6 +115,12 @@ class PointStore:
             return json.loads((self.root / "spec.json").read_text())["hash"]
         except (OSError, ValueError, KeyError):
             return None
+
+    def remove_partial_writes(self):
+        """Delete temporary files left by a run killed while writing (we hold the lock)."""
+        for path in self.root.iterdir():
+            if path.name.startswith(".") and path.name.endswith(".tmp"):
+                path.unlink()
 
     def clear(self):
         """Delete every point and theory file (of any spec) and the log."""
