@@ -244,11 +244,11 @@ class Grid:
 
     def validate(self) -> None:
         """Build every point's mixture and heating (raises a located SpecError)."""
-        from granmix.theory.steady import _check
+        from granmix.theory.steady import check_heating
 
         for first, _, mixture, heating in self.groups():
             try:
-                _check(mixture, heating)
+                check_heating(mixture, heating)
             except ParameterError as exc:
                 raise self.blame(exc) from None
         seen = set()

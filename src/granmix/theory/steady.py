@@ -44,7 +44,7 @@ from granmix.mixture import Mixture, ParameterError
 from granmix.theory.balance import (binary_loss, collision_frequency, collisional_loss,
                                     energy_loss, loss_coefficients, pair_weight)
 
-__all__ = ["SteadyState", "steady_state", "METHODS", "energy_input"]
+__all__ = ["SteadyState", "steady_state", "METHODS", "energy_input", "check_heating"]
 
 #: ln(gamma) range searched by the bracketing method
 LOG_RATIO_RANGE = 30.0
@@ -122,7 +122,9 @@ def energy_input(heating, mixture, temperatures):
     return np.zeros(np.shape(temperatures))
 
 
-def _check(mixture: Mixture, heating) -> None:
+def check_heating(mixture: Mixture, heating) -> None:
+    """Raise ParameterError where ``heating`` cannot act on ``mixture`` (species indices,
+    numbers of values); the checks :func:`steady_state` makes before solving."""
     known = (WhiteNoise, FreeCooling, GaussianThermostat, ElasticBath, Tracer, EnergyInput)
     if not isinstance(heating, known):
         raise ParameterError(f"heating: unknown mechanism {heating!r}")
@@ -162,7 +164,7 @@ def steady_state(mixture: Mixture, heating, *, method: str | None = None,
     SteadyState
         Never raises on non-convergence: ``success`` and ``message`` say why.
     """
-    _check(mixture, heating)
+    check_heating(mixture, heating)
     if method is None:
         method = "bracket" if _bracket_applies(mixture, heating) else "hybrid"
     if method not in METHODS:
