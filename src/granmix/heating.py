@@ -19,7 +19,7 @@ import numpy as np
 from granmix.mixture import ParameterError
 
 __all__ = ["WhiteNoise", "FreeCooling", "GaussianThermostat", "ElasticBath", "Tracer",
-           "EnergyInput", "HEATINGS", "heating_from_name"]
+           "EnergyInput", "HEATINGS", "heating_from_name", "held_species"]
 
 
 def _positive(name: str, value) -> None:
@@ -165,3 +165,13 @@ def heating_from_name(name: str, **options):
         raise ParameterError(
             f"heating: unknown mechanism {name!r}; choose one of {', '.join(HEATINGS)}") from None
     return cls(**options)
+
+
+def held_species(heating, n_species: int) -> list[int]:
+    """Species whose temperature the heating imposes: the bath of an
+    :class:`ElasticBath`, every species but the tracer of a :class:`Tracer`."""
+    if isinstance(heating, ElasticBath):
+        return [heating.bath]
+    if isinstance(heating, Tracer):
+        return [i for i in range(n_species) if i != heating.tracer]
+    return []

@@ -15,13 +15,12 @@ from __future__ import annotations
 
 import csv as _csv
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
+from granmix.atomic import atomic_path, atomic_write_text
 from granmix.sweep.spec import SweepSpec
 
 __all__ = ["assemble", "write_netcdf", "write_csv", "open_results"]
@@ -119,20 +118,8 @@ def write_netcdf(ds: xr.Dataset, path) -> None:
         import h5py  # noqa: F401  (h5netcdf writes through h5py)
     except ImportError:
         raise RuntimeError("writing netCDF needs h5py: pip install 'h5netcdf[h5py]'") from None
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         ds.to_netcdf(tmp, engine="h5netcdf")
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
 
 
 def open_results(path) -> xr.Dataset:
@@ -147,7 +134,6 @@ def write_csv(ds: xr.Dataset, path) -> None:
     Per-species variables give one column per species (``temperatures_1``,
     ...), collision counts one per pair (``dsmc_collisions_12``).
     """
-    from granmix.atomic import atomic_write_text
 
     dims = [d for d in ds.attrs.get("axes", "").split() if d]
     shape = tuple(ds.sizes[d] for d in dims)

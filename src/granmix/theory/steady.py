@@ -39,7 +39,7 @@ from scipy import optimize
 from scipy.optimize import elementwise
 
 from granmix.heating import (ElasticBath, EnergyInput, FreeCooling, GaussianThermostat, Tracer,
-                             WhiteNoise)
+                             WhiteNoise, held_species)
 from granmix.mixture import Mixture, ParameterError
 from granmix.theory.balance import (binary_loss, collision_frequency, collisional_loss,
                                     energy_loss, loss_coefficients, pair_weight)
@@ -354,7 +354,7 @@ def _hybrid_point_unguarded(mixture, heating, xtol):
     n = mixture.n_species
     partner = _partner_density(mixture, heating)
     x = mixture.number_fraction
-    held = _held_species(heating, n)
+    held = held_species(heating, n)
     free = np.array([i for i in range(n) if i not in held])
 
     def full(u):
@@ -410,14 +410,6 @@ def _hybrid_point_unguarded(mixture, heating, xtol):
     zeta = collisional_loss(mixture, T, density=partner) / T
     message = "steady state found" if good else f"no converged steady state: {sol.message}"
     return T, zeta, bool(good), message, nfev
-
-
-def _held_species(heating, n):
-    if isinstance(heating, ElasticBath):
-        return [heating.bath]
-    if isinstance(heating, Tracer):
-        return [i for i in range(n) if i != heating.tracer]
-    return []
 
 
 METHODS = {"bracket": _solve_bracket, "hybrid": _solve_hybrid}

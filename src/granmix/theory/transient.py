@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from granmix.heating import ElasticBath, EnergyInput, FreeCooling, GaussianThermostat, Tracer
+from granmix.heating import EnergyInput, FreeCooling, GaussianThermostat, held_species
 from granmix.mixture import Mixture, ParameterError
 from granmix.theory.balance import collision_frequency, collisional_loss
 
@@ -46,14 +46,6 @@ class Transient:
     heating: object = field(repr=False)
 
 
-def _held(heating, n):
-    if isinstance(heating, ElasticBath):
-        return [heating.bath]
-    if isinstance(heating, Tracer):
-        return [i for i in range(n) if i != heating.tracer]
-    return []
-
-
 def temperature_rates(mixture: Mixture, heating, temperatures) -> np.ndarray:
     """dT_i/dt = FT_i - L_i at ``temperatures`` (single point) [energy/time]."""
     from granmix.theory.steady import _partner_density, energy_input
@@ -68,7 +60,7 @@ def temperature_rates(mixture: Mixture, heating, temperatures) -> np.ndarray:
     else:
         source = energy_input(heating, mixture, T)
     rate = source - loss
-    rate[_held(heating, mixture.n_species)] = 0.0
+    rate[held_species(heating, mixture.n_species)] = 0.0
     return rate
 
 
@@ -89,7 +81,7 @@ def relax(mixture: Mixture, heating, initial_temperatures, *, times=None, durati
     n = mixture.n_species
     if T0.shape != (n,) or np.any(~np.isfinite(T0)) or np.any(T0 <= 0):
         raise ParameterError(f"initial_temperatures: give {n} finite values > 0")
-    held = _held(heating, n)
+    held = held_species(heating, n)
     if held:
         T0[held] = heating.temperature
     if isinstance(heating, EnergyInput) and heating.is_constant and len(heating.power) != n:
