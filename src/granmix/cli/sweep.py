@@ -69,8 +69,8 @@ def sweep(spec, out, csv, workers, scheduler, scheduler_file, connect_timeout, f
                        progress=progress and not quiet, csv=csv,
                        engine=engine or DEFAULT_ENGINE, log=say)
     except KeyboardInterrupt:
-        click.echo(f"Interrupted: finished points are kept; run the same command again to "
-                   f"resume.", err=True)
+        click.echo("Interrupted: finished points are kept; run the same command again to "
+                   "resume.", err=True)
         sys.exit(130)
     n_dsmc = int(ds["dsmc_done"].sum()) if "dsmc_done" in ds else 0
     say(f"wrote {out} ({parsed.n_points} points, {n_dsmc} with DSMC)"
