@@ -160,11 +160,11 @@ def reproduce(out=DEFAULT_OUT, *, quick: bool = False, cache_dir=None, use_cache
     log : callable(str) for one-line progress messages (default: none).
     """
     t_start = time.perf_counter()
+    if workers is not None and workers < 1:
+        raise ParameterError(f"workers: must be >= 1, got {workers}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     say = log or (lambda msg: None)
-    if workers is not None and workers < 1:
-        raise ParameterError(f"workers: must be >= 1, got {workers}")
     workers = default_workers() if workers is None else int(workers)
     settings = settings or (QUICK_DSMC if quick else FULL_DSMC)
     cache_root = (Path(cache_dir) if cache_dir is not None else default_cache_dir()) / "dsmc" \
