@@ -273,8 +273,12 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
     bar = None
     if show:
         from tqdm import tqdm
-        bar = tqdm(total=1.0, file=sys.stderr, delay=2.0, unit="run",
-                   bar_format="{l_bar}{bar}| {elapsed}<{remaining}")
+        try:
+            cols = os.get_terminal_size(sys.stderr.fileno()).columns
+        except OSError:
+            cols = 0
+        bar = tqdm(total=1.0, file=sys.stderr, delay=2.0, unit="run", ncols=cols or 80,
+                   desc="dsmc", bar_format="{l_bar}{bar}| {elapsed}<{remaining}")
     fractions = [0.0] * workers
 
     def report_for(k):
