@@ -197,6 +197,14 @@ def test_report_names_experiments_and_settings(quick):
         assert f"`{stem}.png`" in report
 
 
+def test_report_statements_hold(quick):
+    report = (quick[0] / "report.md").read_text(encoding="utf-8")
+    section = report.split("## Statements of the paper's text")[1].split("\n## ")[0]
+    rows = [ln for ln in section.splitlines() if ln.startswith("| ") and "---" not in ln][1:]
+    assert len(rows) == 5
+    assert all(ln.rstrip().endswith("| yes |") for ln in rows), rows
+
+
 def test_quoted_numbers_csv(quick):
     rows = read_csv(quick[0] / "quoted_numbers.csv")
     assert [r["quoted"] for r in rows] == list(PAPER_TEXT)

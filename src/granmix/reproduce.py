@@ -287,10 +287,49 @@ def _report(run: Reproduction, specs) -> str:
                      f"{'yes' if row['agrees'] else 'NO'} ({row['how']}) | {dsmc} |")
     n_ok = sum(r["agrees"] for r in run.quoted)
     lines += ["", f"{n_ok} of {len(run.quoted)} quoted numbers agree.", ""]
+    lines += _statements_section()
     lines += _experiments_section()
     lines += _dsmc_section(run, specs)
     lines += _files_section(run, specs)
     return "\n".join(lines) + "\n"
+
+
+def _statements_section() -> list[str]:
+    """Qualitative statements of the paper's text, checked on the theory curves."""
+    alpha = np.linspace(0.05, 0.95, 19)
+    fig2 = {(m, n2): theory_gamma("white-noise", m, 1.0, n2, alpha, alpha, alpha)[0]
+            for m in (2.0, 3.0, 5.0) for n2 in (1 / 3, 1.0, 3.0)}
+    decreasing = all(np.all(fig2[(2.0, n2)] > fig2[(3.0, n2)]) and
+                     np.all(fig2[(3.0, n2)] > fig2[(5.0, n2)]) for n2 in (1 / 3, 1.0, 3.0))
+    rising = all(np.all(fig2[(m, 1 / 3)] < fig2[(m, 1.0)]) and
+                 np.all(fig2[(m, 1.0)] < fig2[(m, 3.0)]) for m in (2.0, 3.0, 5.0))
+    spread2 = max(float(np.max(fig2[(m, 3.0)] - fig2[(m, 1 / 3)])) for m in (2.0, 3.0, 5.0))
+    same = [theory_gamma("white-noise", s**3, s, 1.0, 0.9, 0.9, 0.9)[0] for s in (2.0, 3.0)]
+    equal = [theory_gamma("white-noise", s**3, 1.0, 1.0, 0.9, 0.9, 0.9)[0] for s in (2.0, 3.0)]
+    mass = np.linspace(1.0, 3.0, 201)
+    fig5b = np.array([theory_gamma("white-noise", mass, 1.0, n2, 0.9, 0.7, 0.8)[0]
+                      for n2 in (1 / 3, 1.0, 3.0)])
+    spread5 = float(np.max(fig5b.max(axis=0) - fig5b.min(axis=0)))
+    above = mass[(fig5b[1] > 1.0) & (mass > 1.0)]
+    rows = [
+        ("gamma decreases with m2/m1 (fig. 2)", "m2/m1 = 2 > 3 > 5 at every alpha and n2/n1",
+         decreasing),
+        ("gamma slightly increases with n2/n1 (fig. 2)",
+         f"n2/n1 = 1/3 < 1 < 3 at every alpha; largest spread {spread2:.3f}", rising),
+        ("at sigma1 = sigma2 the same mass ratio gives a lower gamma (sec. 3.1)",
+         f"sigma2/sigma1 = 2, 3: {float(same[0]):.3f}, {float(same[1]):.3f}; equal sizes: "
+         f"{float(equal[0]):.3f}, {float(equal[1]):.3f}",
+         bool(same[0] > equal[0] and same[1] > equal[1])),
+        ("reversed alpha set: gamma roughly unaffected by n1/n2 from 1/3 to 3 for "
+         "m2/m1 <= 3 (fig. 5b)", f"largest spread {spread5:.3f}", spread5 < 0.03),
+        ("gamma can exceed 1 with m2 > m1 (fig. 5b)",
+         f"gamma > 1 at n1 = n2 up to m2/m1 = {float(above.max()):.2f}" if above.size else
+         "never", bool(above.size)),
+    ]
+    lines = ["## Statements of the paper's text, checked on the theory", "",
+             "| statement | granmix | holds |", "| --- | --- | --- |"]
+    lines += [f"| {a} | {b} | {'yes' if ok else 'NO'} |" for a, b, ok in rows]
+    return lines + [""]
 
 
 def _experiments_section() -> list[str]:
