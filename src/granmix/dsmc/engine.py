@@ -306,7 +306,7 @@ class Replica:
                     self.counts, self.tally, self.hist, self.pi, self.pj, self.pk, self.ap,
                     self.aq, self.nu_w, self.fpar, self.ipar, self.cedges, self._scratch,
                     K.ZIG_X, K.ZIG_R,
-                    n_steps, k0, rec_t, rec_T, rec_q, rec_lns)
+                    n_steps, k0, rec_t, rec_T, rec_q, rec_lns, (0,) * self.v.shape[1])
         self.rec_t[sl] = rec_t
         self.rec_T[sl] = rec_T
         self.rec_q[sl] = rec_q

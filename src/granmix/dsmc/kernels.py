@@ -286,14 +286,14 @@ def _type_rates(pi, pj, pk, ncount, bsum, tcum):
 
 @njit(cache=True)
 def _partition(src, dst, start, mass, com, scale, tref, cedges, edge2, cls_start, cls_b,
-               cls_cum, bsum, cls_of, ccount, cfill, e2, e4, vmax2):
+               cls_cum, bsum, cls_of, ccount, cfill, e2, e4, vmax2, dtag):
     """One pass per species: x = (src - com) * scale is measured (sum |x|^2,
     sum |x|^4, max |x|^2), classified by speed (edges cedges * v0, v0 from
     ``tref``) and written to ``dst`` sorted by class (stable counting sort).
     Class bounds are the exact maxima of |x| in each class.  On data already
     sorted with the same edges, com = 0 and scale = 1 this is the identity."""
     ns = start.shape[0] - 1
-    dim = src.shape[1]
+    dim = len(dtag)
     nk = cls_b.shape[1]
     for s in range(ns):
         v02 = 2.0 * tref[s] / mass[s]
@@ -343,7 +343,7 @@ def _partition(src, dst, start, mass, com, scale, tref, cedges, edge2, cls_start
 @njit(cache=True)
 def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, hist,
               pi, pj, pk, ap, aq, nu_w, fpar, ipar, cedges, scratch, zx, zr,
-              n_steps, step0, rec_t, rec_T, rec_q, rec_lns):
+              n_steps, step0, rec_t, rec_T, rec_q, rec_lns, dtag):
     """Advance ``n_steps`` steps; each step is a collision phase of duration
     dt = step / nu(T) followed by a sweep (heating, centre of mass removed,
     measurement, speed classes rebuilt with exact bounds).
@@ -358,8 +358,10 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
     rec_q[r, s] = <|v|^4>/<|v|^2>^2, rec_lns[r] = f - 1 with f the free-cooling
     velocity rescaling factor (Haff's law over the step, exact for a kernel
     homogeneous in the speeds: zeta(T_target) = 2 (f - 1)/dt).
+    dtag : a tuple of d zeros; its length, part of the type, makes d a
+    compile-time constant (one specialisation per dimension, loops unrolled).
     """
-    dim = v.shape[1]
+    dim = len(dtag)
     ns = start.shape[0] - 1
     npair = pi.shape[0]
     mode = ipar[0]
@@ -406,7 +408,7 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
     ncand = tally[0]
     # the classes of the saved order (identity on the data, rebuilds the tables)
     _partition(v, scratch, start, mass, com, 1.0, tref, cedges, edge2, cls_start, cls_b,
-               cls_cum, bsum, cls_of, ccount, cfill, e2, e4, vm2)
+               cls_cum, bsum, cls_of, ccount, cfill, e2, e4, vm2, dtag)
     cur = scratch
     alt = v
     in_scratch = True
@@ -688,7 +690,7 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
         for s in range(ns):
             tref[s] = temps[s]
         _partition(cur, alt, start, mass, com, scale, tref, cedges, edge2, cls_start, cls_b,
-                   cls_cum, bsum, cls_of, ccount, cfill, e2, e4, vmax2)
+                   cls_cum, bsum, cls_of, ccount, cfill, e2, e4, vmax2, dtag)
         tmp_arr = cur
         cur = alt
         alt = tmp_arr
