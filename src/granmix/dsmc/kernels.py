@@ -376,6 +376,7 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
     nbins = hist.shape[1]
     nk = cedges.shape[0] + 1
     tcum = np.empty(npair)
+    ipk = 1.0 / pk
     edge2 = np.empty((ns, max(nk - 1, 1)))
     cls_b = np.empty((ns, nk))
     cls_cum = np.empty((ns, nk))
@@ -436,75 +437,48 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
                 ncand += 1
                 rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
                 x = _unit(rr) * rate
+                # selection written without unpredictable branches (counts of
+                # comparisons instead of early-exit searches, selects for the sides)
                 k = 0
-                while k < npair - 1 and x >= tcum[k]:
-                    k += 1
+                for kk in range(npair - 1):
+                    k += x >= tcum[kk]
                 i = pi[k]
                 j = pj[k]
                 # position inside the type's weight W = N_j B_i + N_i B_j (or (N_i - 1) B_i)
                 if k > 0:
                     x -= tcum[k - 1]
-                x /= pk[k]
+                x *= ipk[k]
+                same = i == j
+                first = same | (x < ncount[j] * bsum[i])
+                sm = 1 if same else 0
+                # species of the bound-weighted particle and of the uniform one
+                ws = i if first else j
+                us = j if first else i
+                y = (x if first else x - ncount[j] * bsum[i]) * (
+                    1.0 / (ncount[i] - 1.0) if same else (1.0 / ncount[j] if first
+                                                          else 1.0 / ncount[i]))
+                m = 0
+                for mm in range(nk - 1):
+                    m += y >= cls_cum[ws, mm]
+                lo = cls_start[ws, m]
+                n_m = cls_start[ws, m + 1] - lo
                 rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                uu = _unit(rr)
-                if i == j:
-                    # p weighted by its class bound, q uniform among the others
-                    y = x / (ncount[i] - 1.0)
-                    m = 0
-                    while m < nk - 1 and y >= cls_cum[i, m]:
-                        m += 1
-                    n_m = cls_start[i, m + 1] - cls_start[i, m]
-                    if n_m == 0:
-                        continue  # only reachable through rounding at the top end
-                    p = cls_start[i, m] + int(uu * n_m)
-                    mp = m
-                    rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                    q = start[i] + int(_unit(rr) * (ncount[i] - 1.0))
-                    if q >= p:
-                        q += 1
-                    wq = 0.0
-                    for c in range(dim):
-                        wq += cur[q, c] * cur[q, c]
-                    mq = 0
-                    while mq < nk - 1 and wq > edge2[i, mq]:
-                        mq += 1
-                else:
-                    if x < ncount[j] * bsum[i]:
-                        y = x / ncount[j]
-                        m = 0
-                        while m < nk - 1 and y >= cls_cum[i, m]:
-                            m += 1
-                        n_m = cls_start[i, m + 1] - cls_start[i, m]
-                        if n_m == 0:
-                            continue
-                        p = cls_start[i, m] + int(uu * n_m)
-                        mp = m
-                        rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                        q = start[j] + int(_unit(rr) * ncount[j])
-                        wq = 0.0
-                        for c in range(dim):
-                            wq += cur[q, c] * cur[q, c]
-                        mq = 0
-                        while mq < nk - 1 and wq > edge2[j, mq]:
-                            mq += 1
-                    else:
-                        y = (x - ncount[j] * bsum[i]) / ncount[i]
-                        m = 0
-                        while m < nk - 1 and y >= cls_cum[j, m]:
-                            m += 1
-                        n_m = cls_start[j, m + 1] - cls_start[j, m]
-                        if n_m == 0:
-                            continue
-                        q = cls_start[j, m] + int(uu * n_m)
-                        mq = m
-                        rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                        p = start[i] + int(_unit(rr) * ncount[i])
-                        wp = 0.0
-                        for c in range(dim):
-                            wp += cur[p, c] * cur[p, c]
-                        mp = 0
-                        while mp < nk - 1 and wp > edge2[i, mp]:
-                            mp += 1
+                pw = lo + int(_unit(rr) * n_m)
+                rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                pu = start[us] + int(_unit(rr) * (ncount[us] - sm))
+                pu += sm * (1 if pu >= pw else 0)
+                if n_m == 0:
+                    continue  # only reachable through rounding at the top end
+                wu = 0.0
+                for c in range(dim):
+                    wu += cur[pu, c] * cur[pu, c]
+                mu = 0
+                for mm in range(nk - 1):
+                    mu += wu > edge2[us, mm]
+                p = pw if first else pu
+                q = pu if first else pw
+                mp = m if first else mu
+                mq = mu if first else m
                 g2 = 0.0
                 for c in range(dim):
                     g[c] = cur[p, c] - cur[q, c]
