@@ -198,3 +198,14 @@ def test_unsupported_heating_and_batched_mixture():
         simulate(batch, WhiteNoise())
     with pytest.raises(ParameterError, match="^particles:"):
         simulate(Mixture.binary(2.0, 1.0, 1e-4, 0.9), WhiteNoise(), particles=1000)
+
+
+def test_three_species_white_noise_matches_theory():
+    mix = Mixture.create([1.0, 2.0, 4.0], [1.0, 1.2, 1.5], [1.0, 0.5, 0.3], 0.85, dim=3)
+    res = simulate(mix, WhiteNoise(), particles=15000, collisions=150, burn_in=20, seed=2)
+    th = steady_state(mix, WhiteNoise())
+    for i in range(3):
+        assert _close(res.temperatures[i], res.temperatures_err[i], th.temperatures[i],
+                      TOL_GAUSS)
+    assert res.collisions.shape == (3, 3) and np.all(res.collisions > 0)
+    assert np.array_equal(res.collisions, res.collisions.T)
