@@ -59,7 +59,7 @@ def test_kill_9_and_resume_is_bit_for_bit(tmp_path):
                  resume=True, **{RUN!r})
     """)
     killed = 0
-    for delay in (0.15, 0.35):
+    for delay in (0.02, 0.25):
         proc = subprocess.Popen([sys.executable, "-c", script])
         t0 = time.monotonic()
         mtime = ckpt.stat().st_mtime_ns if ckpt.exists() else None
