@@ -8,12 +8,14 @@ counters, records), everything a checkpoint needs.  :func:`simulate` (in
 Algorithm (details and measured effects in docs/dsmc.md):
 
 * no cells; species-sorted velocity rows, no per-particle label;
-* candidate pairs per pair type (i, j) against the exact majorant
-  g_max_ij = max|v_i| + max|v_j| (velocities about the centre of mass), which
-  bounds every |g| of the pair type: the maxima are recomputed exactly at each
-  sweep and raised when a collision produces a faster particle, so no
-  candidate can exceed its majorant (no majorant-overflow bias);
-* acceptance |g|/g_max; sigma drawn directly from the (sigma.g)-weighted
+* rows of each species kept sorted into speed classes whose bounds b are the
+  exact maxima of |v| (about the centre of mass) of their members; pair (p, q)
+  has the majorant b_p + b_q >= |g|, sampled by picking one particle with
+  probability proportional to its class bound and the other uniformly; after
+  each collision the particles move to the class of their new speed (swaps)
+  and bounds are raised if needed, so no candidate can exceed its majorant
+  (no majorant-overflow bias);
+* acceptance |g|/(b_p + b_q); sigma drawn directly from the (sigma.g)-weighted
   hemisphere distribution;
 * time advanced by 1/R per candidate, R the total majorant rate;
 * the run is cut into steps of ``step`` collisions per particle (from the
@@ -22,7 +24,7 @@ Algorithm (details and measured effects in docs/dsmc.md):
   variance xi0^2 dt per component, symmetric splitting; free cooling:
   rescaling to the target mixture temperature; elastic bath: the bath
   species redrawn from its Maxwellian), removes the centre-of-mass
-  velocity, recomputes the majorants and records the temperatures.
+  velocity, rebuilds the speed classes and records the temperatures.
 """
 
 from __future__ import annotations
