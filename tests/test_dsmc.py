@@ -209,3 +209,12 @@ def test_three_species_white_noise_matches_theory():
                       TOL_GAUSS)
     assert res.collisions.shape == (3, 3) and np.all(res.collisions > 0)
     assert np.array_equal(res.collisions, res.collisions.T)
+
+
+def test_drift_after_burn_in_is_reported():
+    mix = Mixture.binary(2.0, 1.0, 1.0, 0.9, dim=3)
+    cold = simulate(mix, WhiteNoise(), particles=4000, collisions=30, burn_in=0, seed=1,
+                    initial_temperatures=[0.05, 0.05])
+    assert any("increase burn_in" in m for m in cold.messages)
+    warm = simulate(mix, WhiteNoise(), particles=4000, collisions=30, burn_in=5, seed=1)
+    assert not any("increase burn_in" in m for m in warm.messages)

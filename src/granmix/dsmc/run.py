@@ -375,6 +375,20 @@ def _combine(mixture, heating, summaries, cfg, seed, particles, workers, message
         candidates += int(s["tally"][0])
         wall = max(wall, s["wall"])
         cpu += s["cpu"]
+    # burn-in check: the first and second halves of each replica's production
+    # batches must agree within the batch-means errors
+    for b in bT:
+        h = b.shape[0] // 2
+        if h >= 2:
+            m1, e1 = E.mean_and_error(b[:h])
+            m2, e2 = E.mean_and_error(b[h:2 * h])
+            z = np.abs(m1 - m2) / np.hypot(e1, e2)
+            if np.any(z > 5):
+                messages = list(messages) + [
+                    "temperatures still drift after the burn-in (first and second half of "
+                    f"the production differ by {float(np.max(z)):.1f} standard errors): "
+                    "increase burn_in"]
+                break
     bT = np.concatenate(bT)
     bq = np.concatenate(bq)
     temps, temps_err = E.mean_and_error(bT)
