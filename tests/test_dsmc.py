@@ -213,7 +213,9 @@ def test_three_species_white_noise_matches_theory():
 
 def test_drift_after_burn_in_is_reported():
     mix = Mixture.binary(2.0, 1.0, 1.0, 0.9, dim=3)
-    cold = simulate(mix, WhiteNoise(), particles=4000, collisions=30, burn_in=0, seed=1,
+    # a cold start heating up during a short production: the halves differ by
+    # z ~ 6.5 (seeds 1-6); with 30 collisions z ~ 4.9, at the threshold of 5
+    cold = simulate(mix, WhiteNoise(), particles=4000, collisions=10, burn_in=0, seed=1,
                     initial_temperatures=[0.05, 0.05])
     assert any("increase burn_in" in m for m in cold.messages)
     warm = simulate(mix, WhiteNoise(), particles=4000, collisions=30, burn_in=5, seed=1)

@@ -17,7 +17,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.core.extending import intrinsic
 
 __all__ = ["seed_state", "ZIG_X", "ZIG_R", "normals", "uniforms", "run_steps",
            "collide_once", "sample_normal_direction", "MODE_NONE", "MODE_WHITE_NOISE",
@@ -36,6 +39,42 @@ _U57 = np.uint64(57)
 _U19 = np.uint64(19)
 _U127 = np.uint64(127)
 _TO_UNIT = 1.0 / 9007199254740992.0  # 2^-53
+_U32 = np.uint64(32)
+_M32 = np.uint64(0xFFFFFFFF)
+_TO_UNIT32 = 1.0 / 4294967296.0  # 2^-32
+_TO_UNIT25 = 2.0 / 33554432.0  # 2 x 2^-25
+_U39 = np.uint64(39)
+_TO_UNIT31 = 2.0 / 4294967296.0  # 2 x 2^-32
+#: candidates drawn ahead (their rows are prefetched); a power of 2
+LOOKAHEAD = 16
+#: velocity arrays at least this large (bytes) get their candidate rows prefetched
+PREFETCH_BYTES = 1 << 22
+
+
+@intrinsic
+def _prefetch(typingctx, arr, row, col):
+    """Hint the CPU to fetch ``arr[row, col]`` into the cache (no fault, no effect
+    on results; an index out of range is harmless)."""
+    sig = types.void(arr, row, col)
+
+    def codegen(context, builder, signature, args):
+        aty = signature.args[0]
+        ary = context.make_array(aty)(context, builder, args[0])
+        inds = [context.cast(builder, args[1], signature.args[1], types.intp),
+                context.cast(builder, args[2], signature.args[2], types.intp)]
+        ptr = cgutils.get_item_pointer2(
+            context, builder, data=ary.data, shape=cgutils.unpack_tuple(builder, ary.shape),
+            strides=cgutils.unpack_tuple(builder, ary.strides), layout=aty.layout, inds=inds,
+            wraparound=False, boundscheck=False)
+        i8p = ir.IntType(8).as_pointer()
+        i32 = ir.IntType(32)
+        fnty = ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.prefetch.p0")
+        builder.call(fn, [builder.bitcast(ptr, i8p), ir.Constant(i32, 0), ir.Constant(i32, 3),
+                          ir.Constant(i32, 1)])
+        return context.get_dummy_value()
+
+    return sig, codegen
 
 
 # ----------------------------------------------------------------- RNG
@@ -315,8 +354,8 @@ def _partition(src, dst, start, mass, com, scale, tref, cedges, edge2, cls_start
             if w > mx:
                 mx = w
             m = 0
-            while m < nk - 1 and w > edge2[s, m]:
-                m += 1
+            for mm in range(nk - 1):
+                m += w > edge2[s, mm]
             ccount[m] += 1
             if w > cls_b[s, m]:
                 cls_b[s, m] = w
@@ -398,9 +437,17 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
     e4b = np.empty(ns)
     vm2 = np.empty(ns)
     ncount = np.empty(ns)
+    inv_n = np.empty(ns)
+    inv_n1 = np.empty(ns)
+    ring_a = np.empty(LOOKAHEAD, dtype=np.uint64)
+    ring_b = np.empty(LOOKAHEAD, dtype=np.uint64)
+    # prefetching pays where the velocities do not stay in the core's cache
+    prefetch = v.shape[0] * dim * 8 >= PREFETCH_BYTES
     mtot = 0.0
     for s in range(ns):
         ncount[s] = start[s + 1] - start[s]
+        inv_n[s] = 1.0 / ncount[s]
+        inv_n1[s] = 1.0 / (ncount[s] - 1.0)
         if s != bath:
             mtot += mass[s] * ncount[s]
     s0, s1, s2, s3 = rng[0], rng[1], rng[2], rng[3]
@@ -432,40 +479,111 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
         # ---- collision phase
         if rate > 0.0:
             inv = 1.0 / rate
+            # candidates drawn LOOKAHEAD ahead: each new one's rows (as the tables
+            # are now) are prefetched; the pair is chosen again from the same words
+            # when its turn comes, so the tables' changes in between count.  Words
+            # left at the end of the step are dropped (the step is the unit of the
+            # random stream, as of checkpoints).
+            for sl in range(LOOKAHEAD):
+                rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                ring_a[sl] = rr
+                rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                ring_b[sl] = rr
+                ra = ring_a[sl]
+                rb = rr
+                x_ = float(ra >> _U32) * _TO_UNIT32 * rate
+                k_ = 0
+                for kk in range(npair - 1):
+                    k_ += x_ >= tcum[kk]
+                i_ = pi[k_]
+                j_ = pj[k_]
+                if k_ > 0:
+                    x_ -= tcum[k_ - 1]
+                x_ *= ipk[k_]
+                same_ = i_ == j_
+                bij_ = ncount[j_] * bsum[i_]
+                first_ = same_ | (x_ < bij_)
+                ws_ = i_ if first_ else j_
+                us_ = j_ if first_ else i_
+                y_ = (x_ if first_ else x_ - bij_) * (inv_n1[i_] if same_ else inv_n[us_])
+                m_ = 0
+                for mm in range(nk - 1):
+                    m_ += y_ >= cls_cum[ws_, mm]
+                lo_ = cls_start[ws_, m_]
+                n_m_ = cls_start[ws_, m_ + 1] - lo_
+                sm_ = 1 if same_ else 0
+                pw_ = lo_ + np.int64(((rb >> _U32) * np.uint64(n_m_)) >> _U32)
+                pu_ = start[us_] + np.int64(((rb & _M32) * np.uint64(start[us_ + 1] - start[us_] - sm_)) >> _U32)
+                pu_ += sm_ * (1 if pu_ >= pw_ else 0)
+                _prefetch(cur, pw_, 0)
+                _prefetch(cur, pw_, dim - 1)
+                _prefetch(cur, pu_, 0)
+                _prefetch(cur, pu_, dim - 1)
+            slot = 0
             while t + inv <= t_end:
                 t += inv
                 ncand += 1
-                rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                x = _unit(rr) * rate
-                # selection written without unpredictable branches (counts of
-                # comparisons instead of early-exit searches, selects for the sides)
+                wa = ring_a[slot]
+                wb = ring_b[slot]
+                ra, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                rb, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                ring_a[slot] = ra
+                ring_b[slot] = rb
+                slot = (slot + 1) & (LOOKAHEAD - 1)
+                if prefetch:
+                    # the new candidate's rows, as the tables are now
+                    x_ = float(ra >> _U32) * _TO_UNIT32 * rate
+                    k_ = 0
+                    for kk in range(npair - 1):
+                        k_ += x_ >= tcum[kk]
+                    i_ = pi[k_]
+                    j_ = pj[k_]
+                    if k_ > 0:
+                        x_ -= tcum[k_ - 1]
+                    x_ *= ipk[k_]
+                    same_ = i_ == j_
+                    bij_ = ncount[j_] * bsum[i_]
+                    first_ = same_ | (x_ < bij_)
+                    ws_ = i_ if first_ else j_
+                    us_ = j_ if first_ else i_
+                    y_ = (x_ if first_ else x_ - bij_) * (inv_n1[i_] if same_ else inv_n[us_])
+                    m_ = 0
+                    for mm in range(nk - 1):
+                        m_ += y_ >= cls_cum[ws_, mm]
+                    lo_ = cls_start[ws_, m_]
+                    n_m_ = cls_start[ws_, m_ + 1] - lo_
+                    sm_ = 1 if same_ else 0
+                    pw_ = lo_ + np.int64(((rb >> _U32) * np.uint64(n_m_)) >> _U32)
+                    pu_ = start[us_] + np.int64(((rb & _M32) * np.uint64(start[us_ + 1] - start[us_] - sm_)) >> _U32)
+                    pu_ += sm_ * (1 if pu_ >= pw_ else 0)
+                    _prefetch(cur, pw_, 0)
+                    _prefetch(cur, pw_, dim - 1)
+                    _prefetch(cur, pu_, 0)
+                    _prefetch(cur, pu_, dim - 1)
+                # this candidate, chosen with the current tables
+                x = float(wa >> _U32) * _TO_UNIT32 * rate
                 k = 0
                 for kk in range(npair - 1):
                     k += x >= tcum[kk]
                 i = pi[k]
                 j = pj[k]
-                # position inside the type's weight W = N_j B_i + N_i B_j (or (N_i - 1) B_i)
                 if k > 0:
                     x -= tcum[k - 1]
                 x *= ipk[k]
                 same = i == j
-                first = same | (x < ncount[j] * bsum[i])
-                sm = 1 if same else 0
-                # species of the bound-weighted particle and of the uniform one
+                bij = ncount[j] * bsum[i]
+                first = same | (x < bij)
                 ws = i if first else j
                 us = j if first else i
-                y = (x if first else x - ncount[j] * bsum[i]) * (
-                    1.0 / (ncount[i] - 1.0) if same else (1.0 / ncount[j] if first
-                                                          else 1.0 / ncount[i]))
+                y = (x if first else x - bij) * (inv_n1[i] if same else inv_n[us])
                 m = 0
                 for mm in range(nk - 1):
                     m += y >= cls_cum[ws, mm]
                 lo = cls_start[ws, m]
                 n_m = cls_start[ws, m + 1] - lo
-                rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                pw = lo + int(_unit(rr) * n_m)
-                rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                pu = start[us] + int(_unit(rr) * (ncount[us] - sm))
+                sm = 1 if same else 0
+                pw = lo + np.int64(((wb >> _U32) * np.uint64(n_m)) >> _U32)
+                pu = start[us] + np.int64(((wb & _M32) * np.uint64(start[us + 1] - start[us] - sm)) >> _U32)
                 pu += sm * (1 if pu >= pw else 0)
                 if n_m == 0:
                     continue  # only reachable through rounding at the top end
@@ -483,17 +601,16 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
                 for c in range(dim):
                     g[c] = cur[p, c] - cur[q, c]
                     g2 += g[c] * g[c]
-                rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                y = _unit(rr) * (cls_b[i, mp] + cls_b[j, mq])
+                y = float(wa & _M32) * _TO_UNIT32 * (cls_b[i, mp] + cls_b[j, mq])
                 if y * y >= g2:
                     continue
                 # accepted
                 if dim == 3:
                     while True:
+                        # one draw, a 32-bit half per coordinate of the disc point
                         rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                        da = 2.0 * _unit(rr) - 1.0
-                        rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                        db = 2.0 * _unit(rr) - 1.0
+                        da = float(rr >> _U32) * _TO_UNIT31 - 1.0
+                        db = float(rr & _M32) * _TO_UNIT31 - 1.0
                         dq = da * da + db * db
                         if dq < 1.0:
                             break
@@ -543,8 +660,8 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
                         w = wq
                         kf = mq
                     kt = 0
-                    while kt < nk - 1 and w > edge2[s, kt]:
-                        kt += 1
+                    for mm in range(nk - 1):
+                        kt += w > edge2[s, mm]
                     changed = kt != kf
                     kk = kf
                     while kk < kt:
@@ -607,6 +724,11 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
         if mode == 1:
             # one pass: moments before the kick, the kick, the momentum after it
             amp = math.sqrt(xi2 * dt)
+            # one 64-bit draw gives two normals: each 32-bit half gives the layer
+            # (low 7 bits) and a 25-bit abscissa; the rare slow branch gets the half
+            # as a 64-bit word with the same layer and abscissa
+            spare = np.uint64(0)
+            have = False
             for s in range(ns):
                 a2 = 0.0
                 a4 = 0.0
@@ -616,13 +738,20 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
                         x = cur[p, c]
                         w += x * x
                         # ziggurat fast path written out (a call costs ~10x the draw)
-                        rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                        u = 2.0 * _unit(rr) - 1.0
-                        li = int(rr & _U127)
+                        if have:
+                            h = spare
+                        else:
+                            rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                            h = rr >> _U32
+                            spare = rr & _M32
+                        have = not have
+                        u = float(h >> _U7) * _TO_UNIT25 - 1.0
+                        li = int(h & _U127)
                         if abs(u) < zr[li]:
                             z = u * zx[li]
                         else:
-                            z, s0, s1, s2, s3 = _normal_slow(rr, s0, s1, s2, s3, zx, zr)
+                            z, s0, s1, s2, s3 = _normal_slow(
+                                ((h >> _U7) << _U39) | (h & _U127), s0, s1, s2, s3, zx, zr)
                         x += amp * z
                         cur[p, c] = x
                         mom[c] += mass[s] * x
