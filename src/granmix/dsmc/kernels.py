@@ -309,7 +309,8 @@ def _class_weights(s, cls_start, cls_b, cls_cum, bsum):
 @njit(cache=True)
 def _type_rates(pi, pj, pk, ncount, bsum, tcum):
     """Cumulative majorant rates of the pair types, R_k = pk W_k with
-    W_k = N_j B_i + N_i B_j (i != j) or (N_i - 1) B_i; returns the total."""
+    W_k = N_j B_i + N_i B_j (i != j) or (N_i - 1) B_i, in tcum[1:] (tcum[0] = 0);
+    returns the total."""
     tot = 0.0
     for k in range(pi.shape[0]):
         i = pi[k]
@@ -319,7 +320,7 @@ def _type_rates(pi, pj, pk, ncount, bsum, tcum):
         else:
             w = ncount[j] * bsum[i] + ncount[i] * bsum[j]
         tot += pk[k] * w
-        tcum[k] = tot
+        tcum[k + 1] = tot
     return tot
 
 
@@ -414,7 +415,7 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
     hwidth = fpar[4]
     nbins = hist.shape[1]
     nk = cedges.shape[0] + 1
-    tcum = np.empty(npair)
+    tcum = np.zeros(npair + 1)  # tcum[0] = 0: no branch for the first type
     ipk = 1.0 / pk
     edge2 = np.empty((ns, max(nk - 1, 1)))
     cls_b = np.empty((ns, nk))
@@ -494,11 +495,10 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
                 x_ = float(ra >> _U32) * _TO_UNIT32 * rate
                 k_ = 0
                 for kk in range(npair - 1):
-                    k_ += x_ >= tcum[kk]
+                    k_ += x_ >= tcum[kk + 1]
                 i_ = pi[k_]
                 j_ = pj[k_]
-                if k_ > 0:
-                    x_ -= tcum[k_ - 1]
+                x_ -= tcum[k_]
                 x_ *= ipk[k_]
                 same_ = i_ == j_
                 bij_ = ncount[j_] * bsum[i_]
@@ -535,11 +535,10 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
                     x_ = float(ra >> _U32) * _TO_UNIT32 * rate
                     k_ = 0
                     for kk in range(npair - 1):
-                        k_ += x_ >= tcum[kk]
+                        k_ += x_ >= tcum[kk + 1]
                     i_ = pi[k_]
                     j_ = pj[k_]
-                    if k_ > 0:
-                        x_ -= tcum[k_ - 1]
+                    x_ -= tcum[k_]
                     x_ *= ipk[k_]
                     same_ = i_ == j_
                     bij_ = ncount[j_] * bsum[i_]
@@ -564,11 +563,10 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
                 x = float(wa >> _U32) * _TO_UNIT32 * rate
                 k = 0
                 for kk in range(npair - 1):
-                    k += x >= tcum[kk]
+                    k += x >= tcum[kk + 1]
                 i = pi[k]
                 j = pj[k]
-                if k > 0:
-                    x -= tcum[k - 1]
+                x -= tcum[k]
                 x *= ipk[k]
                 same = i == j
                 bij = ncount[j] * bsum[i]
@@ -587,12 +585,11 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
                 pu += sm * (1 if pu >= pw else 0)
                 if n_m == 0:
                     continue  # only reachable through rounding at the top end
-                wu = 0.0
-                for c in range(dim):
-                    wu += cur[pu, c] * cur[pu, c]
+                # the class the uniform particle sits in (by its row: after a
+                # collision a slower particle may stay in a faster class)
                 mu = 0
                 for mm in range(nk - 1):
-                    mu += wu > edge2[us, mm]
+                    mu += pu >= cls_start[us, mm + 1]
                 p = pw if first else pu
                 q = pu if first else pw
                 mp = m if first else mu
@@ -659,9 +656,11 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
                         other = p
                         w = wq
                         kf = mq
-                    kt = 0
+                    # up only: a particle that slowed down stays in its class,
+                    # whose bound still holds (rebuilt at the next sweep)
+                    kt = kf
                     for mm in range(nk - 1):
-                        kt += w > edge2[s, mm]
+                        kt += (w > edge2[s, mm]) & (mm >= kf)
                     changed = kt != kf
                     kk = kf
                     while kk < kt:
@@ -713,7 +712,7 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
                             rate += pk[kk] * (ncount[ti] - 1.0) * bsum[ti]
                         else:
                             rate += pk[kk] * (ncount[tj] * bsum[ti] + ncount[ti] * bsum[tj])
-                        tcum[kk] = rate
+                        tcum[kk + 1] = rate
                     inv = 1.0 / rate
         # ---- sweep at t_end
         lns = 0.0
