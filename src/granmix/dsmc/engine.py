@@ -12,9 +12,10 @@ Algorithm (details and measured effects in docs/dsmc.md):
   exact maxima of |v| (about the centre of mass) of their members; pair (p, q)
   has the majorant b_p + b_q >= |g|, sampled by picking one particle with
   probability proportional to its class bound and the other uniformly; after
-  each collision the particles move to the class of their new speed (swaps)
-  and bounds are raised if needed, so no candidate can exceed its majorant
-  (no majorant-overflow bias);
+  each collision a particle that got faster moves up to the class of its new
+  speed (swaps; one that got slower keeps its class, whose bound still holds,
+  until the sweep) and bounds are raised if needed, so no candidate can exceed
+  its majorant (no majorant-overflow bias);
 * acceptance |g|/(b_p + b_q); sigma drawn directly from the (sigma.g)-weighted
   hemisphere distribution;
 * time advanced by 1/R per candidate, R the total majorant rate;
