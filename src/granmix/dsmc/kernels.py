@@ -485,6 +485,9 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
             # when its turn comes, so the tables' changes in between count.  Words
             # left at the end of the step are dropped (the step is the unit of the
             # random stream, as of checkpoints).
+            # The pair choice is written out at each of its three places on
+            # purpose: factored into an inline="always" function returning the
+            # tuple, the kernel ran 27-44 % slower (1e4 / 1e6 particles, measured).
             for sl in range(LOOKAHEAD):
                 rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
                 ring_a[sl] = rr
