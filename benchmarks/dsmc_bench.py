@@ -15,10 +15,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import subprocess
 import sys
-import time
 
 CHILD = r"""
 import json, resource, sys, time
@@ -58,7 +56,8 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--collisions", type=float, default=None,
                     help="collisions per particle per run (default: ~2e7 collisions in all)")
-    ap.add_argument("--workers-size", type=float, default=1e5)
+    ap.add_argument("--workers-size", type=float, default=1e5,
+                    help="particles of the two-worker comparison (0: skip it)")
     args = ap.parse_args(argv)
     print(f"# granmix DSMC benchmark: d=3, white noise, alpha=0.9, m2/m1=2; "
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
@@ -72,13 +71,14 @@ def main(argv=None):
               f"{row['acceptance']:>10.3f} "
               f"{row['bytes_per_particle']:>15.1f}", flush=True)
     n = int(args.workers_size)
-    coll = args.collisions or max(4.0, 8e7 / n)
-    one = run_child(n, coll / 2, args.repeats, 1)
-    two = run_child(n, coll, args.repeats, 2)
-    print(f"two workers at {n} particles: {two['cps'] / 1e6:.2f} vs one worker "
-          f"{one['cps'] / 1e6:.2f} Mcoll/s (kernel time): speed-up "
-          f"{two['cps'] / one['cps']:.2f}; end to end incl. process start "
-          f"{two['cps_elapsed'] / one['cps_elapsed']:.2f}")
+    if n > 0:
+        coll = args.collisions or max(4.0, 8e7 / n)
+        one = run_child(n, coll / 2, args.repeats, 1)
+        two = run_child(n, coll, args.repeats, 2)
+        print(f"two workers at {n} particles: {two['cps'] / 1e6:.2f} vs one worker "
+              f"{one['cps'] / 1e6:.2f} Mcoll/s (kernel time): speed-up "
+              f"{two['cps'] / one['cps']:.2f}; end to end incl. process start "
+              f"{two['cps_elapsed'] / one['cps_elapsed']:.2f}")
     print(f"# load average after: {os.getloadavg()[0]:.2f}")
 
 

@@ -54,6 +54,10 @@ HIST_BINS = 80
 SPEED_CLASS_EDGES = (1.3, 2.0)
 
 
+#: names of the heatings the engine simulates (besides None)
+DSMC_HEATINGS = (WhiteNoise.name, FreeCooling.name, ElasticBath.name)
+
+
 def heating_mode(heating, n_species: int) -> tuple[int, int]:
     """(kernel mode, bath species or -1); ParameterError('heating: ...') otherwise."""
     if heating is None:
@@ -71,7 +75,7 @@ def heating_mode(heating, n_species: int) -> tuple[int, int]:
         return K.MODE_BATH, int(heating.bath)
     name = getattr(heating, "name", type(heating).__name__)
     raise ParameterError(
-        f"heating: DSMC supports white-noise, free-cooling, elastic-bath or None, not {name!r}")
+        f"heating: DSMC supports {', '.join(DSMC_HEATINGS)} or None, not {name!r}")
 
 
 def split_particles(fractions: np.ndarray, particles: int) -> np.ndarray:
@@ -186,7 +190,6 @@ class Replica:
         if mix.dim < 2:
             raise ParameterError(f"dim: DSMC needs d >= 2, got {mix.dim}")
         self.mode, self.bath = heating_mode(cfg.heating, mix.n_species)
-        ns = mix.n_species
         self.counts_per_species = counts = split_particles(mix.number_fraction, cfg.particles)
         if np.any(counts < 2):
             raise ParameterError(

@@ -15,14 +15,12 @@ import re
 
 import numpy as np
 
+from granmix.dsmc.engine import DSMC_HEATINGS
 from granmix.heating import heating_from_name
 from granmix.mixture import Mixture, ParameterError
 from granmix.sweep.spec import HEATING_OPTIONS, SweepSpec
 
 __all__ = ["Grid", "point_inputs", "build_point", "build_heating"]
-
-#: heatings the DSMC engine runs (granmix.dsmc.simulate)
-DSMC_HEATINGS = ("white-noise", "free-cooling", "elastic-bath")
 
 #: parameters that split the theory into separately solved groups
 _GROUP_KEYS = ("dim", "chi", "heating", "noise", "temperature", "bath", "tracer")
