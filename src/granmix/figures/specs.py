@@ -86,7 +86,8 @@ def figure1(quick: bool = False) -> FigureSpec:
          "has alpha11 = alpha; 3D, chi = 1, equal sizes so epsilon = n1/n2. Lines: eq:biben "
          "(identical to the full energy balance); symbols: granmix DSMC, which takes the place "
          "of the Boltzmann-equation solution of Biben et al."),
-        [Panel("a", r"(a) $m_1 = m_2$", curves=panel_a, legend={"loc": "center left"},
+        [Panel("a", r"(a) $m_1 = m_2$", curves=panel_a,
+               legend={"loc": "upper left", "bbox_to_anchor": (0.01, 0.80)},
                **common),
          Panel("b", r"(b) $\epsilon = 1$", curves=panel_b, legend={"loc": "upper left"},
                **common)])
