@@ -62,11 +62,6 @@ def _multi(name, help_text):
     return click.option(name, multiple=True, help=help_text, metavar="VALUES")
 
 
-def _collect(values) -> str | None:
-    """click gives a tuple for multiple=True; allow '--mass 1 3.6' via the rest."""
-    return " ".join(values) if values else None
-
-
 def species_options(func):
     """Decorator: the mixture and heating options of ``granmix ratio`` and ``granmix dsmc``."""
     opts = [

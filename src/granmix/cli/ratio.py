@@ -226,4 +226,4 @@ def _num(x):
     return x if np.isfinite(x) else None
 
 
-__all__ = ["ratio", "dump_json"]
+__all__ = ["ratio"]

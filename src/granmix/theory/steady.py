@@ -286,28 +286,10 @@ def _solve_bracket(mixture: Mixture, heating, *, xtol=1e-14) -> SteadyState:
     with np.errstate(invalid="ignore"):
         T = T * scale[:, None]
     with np.errstate(invalid="ignore", divide="ignore"):
-        zeta = collisional_loss(_flat_mixture(mixture, shape, size), T,
-                                density=_flat_density(mixture, heating, shape, size)) / T
+        zeta = energy_loss(mass, T, weight, alpha) / T
     return _result(mixture, heating, "bracket", shape, T.reshape(shape + (2,)),
                    zeta.reshape(shape + (2,)), ok.reshape(shape), messages.reshape(shape),
                    nfev.reshape(shape), nit.reshape(shape), ratio=gamma.reshape(shape))
-
-
-def _flat_mixture(mixture, shape, size):
-    n = mixture.n_species
-
-    def flat(a, extra):
-        return np.broadcast_to(a, shape + a.shape[a.ndim - extra:]).reshape((size,) + a.shape[a.ndim - extra:])
-
-    return Mixture(mass=flat(mixture.mass, 1), diameter=flat(mixture.diameter, 1),
-                   density=flat(mixture.density, 1),
-                   restitution=flat(mixture.restitution, 2), dim=mixture.dim,
-                   correlation=flat(mixture.pair_correlation, 2).reshape(size, n, n))
-
-
-def _flat_density(mixture, heating, shape, size):
-    n = _partner_density(mixture, heating)
-    return np.broadcast_to(n, shape + n.shape[-1:]).reshape(size, n.shape[-1])
 
 
 def _result(mixture, heating, method, shape, T, zeta, ok, messages, nfev, nit, ratio=None):
