@@ -46,7 +46,10 @@ __all__ = ["Replica", "FORMAT", "FORMAT_VERSION", "heating_mode", "split_particl
            "pair_constants"]
 
 FORMAT = "granmix-dsmc-checkpoint"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: white-noise kicks per velocity component and step: three-point (weak
+#: second order, the default) or Gaussian (docs/dsmc.md)
+KICKS = {"three-point": K.KICK_THREE_POINT, "gaussian": K.KICK_GAUSSIAN}
 #: histogram of c = v_x/v0 on [-HIST_WIDTH, HIST_WIDTH]
 HIST_WIDTH = 4.0
 HIST_BINS = 80
@@ -159,6 +162,7 @@ class Config:
     seed: int
     replica: int
     initial_temperatures: tuple | None = None
+    kick: str = "three-point"
 
     def describe(self) -> dict:
         h = self.heating
@@ -167,7 +171,7 @@ class Config:
         return {"mixture": self.mixture.to_dict(), "heating": hd, "particles": self.particles,
                 "collisions": self.collisions, "burn_in": self.burn_in, "step": self.step,
                 "samples": self.samples, "seed": self.seed, "replica": self.replica,
-                "initial_temperatures": self.initial_temperatures,
+                "initial_temperatures": self.initial_temperatures, "kick": self.kick,
                 "engine": FORMAT_VERSION}
 
     def digest(self) -> str:
@@ -179,7 +183,7 @@ class Replica:
     """One independent DSMC system: set-up and full dynamic state."""
 
     #: names of the dynamic arrays saved in a checkpoint
-    STATE = ("v", "rng", "vmax2", "temps", "tref", "clock", "counts", "tally", "hist",
+    STATE = ("v", "layout", "rng", "vmax2", "temps", "tref", "clock", "counts", "tally", "hist",
              "rec_t", "rec_T", "rec_q", "rec_lns", "counts_burn", "progress", "wall")
 
     def __init__(self, config: Config):
@@ -218,7 +222,11 @@ class Replica:
         self.n_steps = self.n_burn + self.n_prod
         self.record_every = max(1, int(round(cfg.samples / cfg.step)))
         hist_every = max(1, int(round(2.0 / cfg.step)))  # a snapshot every ~2 collisions
-        self.ipar = np.array([self.mode, self.bath, hist_every, self.n_burn], dtype=np.int64)
+        if cfg.kick not in KICKS:
+            raise ParameterError(f"kick: unknown white-noise kick {cfg.kick!r}; "
+                                 f"choose from {', '.join(KICKS)}")
+        self.ipar = np.array([self.mode, self.bath, hist_every, self.n_burn, KICKS[cfg.kick]],
+                             dtype=np.int64)
         self.cedges = np.asarray(SPEED_CLASS_EDGES, dtype=float)
         self._scratch = np.empty((int(self.start[-1]), d))
         self.digest = cfg.digest()
@@ -266,6 +274,8 @@ class Replica:
             blk -= blk.mean(axis=0)
             blk *= math.sqrt(t0[s] * d * blk.shape[0] / (self.mass[s] * np.sum(blk * blk)))
         self.v = np.ascontiguousarray(v)
+        # class starts of the rows (set by the kernel's first sort; -1: unsorted)
+        self.layout = np.full((ns, len(SPEED_CLASS_EDGES) + 2), -1, dtype=np.int64)
         self.vmax2 = np.zeros(ns)
         self.temps = np.zeros(ns)
         for s in range(ns):
@@ -307,7 +317,7 @@ class Replica:
         rec_T = np.empty((n_steps, self.rec_T.shape[1]))
         rec_q = np.empty_like(rec_T)
         rec_lns = np.empty(n_steps)
-        K.run_steps(self.v, self.start, self.mass, self.rng, self.vmax2, self.temps, self.tref,
+        K.run_steps(self.v, self.layout, self.start, self.mass, self.rng, self.vmax2, self.temps, self.tref,
                     self.clock,
                     self.counts, self.tally, self.hist, self.pi, self.pj, self.pk, self.ap,
                     self.aq, self.nu_w, self.fpar, self.ipar, self.cedges, self._scratch,

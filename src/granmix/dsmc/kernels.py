@@ -27,6 +27,7 @@ __all__ = ["seed_state", "ZIG_X", "ZIG_R", "normals", "uniforms", "run_steps",
            "MODE_FREE_COOLING", "MODE_BATH"]
 
 MODE_NONE, MODE_WHITE_NOISE, MODE_FREE_COOLING, MODE_BATH = 0, 1, 2, 3
+KICK_THREE_POINT, KICK_GAUSSIAN = 0, 1
 
 _U1 = np.uint64(1)
 _U7 = np.uint64(7)
@@ -45,6 +46,12 @@ _TO_UNIT32 = 1.0 / 4294967296.0  # 2^-32
 _TO_UNIT25 = 2.0 / 33554432.0  # 2 x 2^-25
 _U39 = np.uint64(39)
 _TO_UNIT31 = 2.0 / 4294967296.0  # 2 x 2^-32
+#: three-point kicks: -1, 0, +1 (times sqrt(3) sigma) with probabilities
+#: 1/6, 2/3, 1/6, from a 32-bit word h: h < _KICK_LO gives -1, h >= _KICK_HI +1
+_KICK_LO = np.uint64(715827883)  # round(2^32 / 6)
+_KICK_HI = np.uint64(4294967296 - 715827883)
+#: the kick's unit: variance exactly sigma^2 (P(+1) = P(-1) = _KICK_LO / 2^32)
+KICK_UNIT = math.sqrt(4294967296.0 / (2.0 * 715827883))
 #: candidates drawn ahead (their rows are prefetched); a power of 2
 LOOKAHEAD = 16
 #: velocity arrays at least this large (bytes) get their candidate rows prefetched
@@ -325,63 +332,99 @@ def _type_rates(pi, pj, pk, ncount, bsum, tcum):
 
 
 @njit(cache=True)
-def _partition(src, dst, start, mass, com, scale, tref, cedges, edge2, cls_start, cls_b,
-               cls_cum, bsum, cls_of, ccount, cfill, e2, e4, vmax2, dtag):
-    """One pass per species: x = (src - com) * scale is measured (sum |x|^2,
-    sum |x|^4, max |x|^2), classified by speed (edges cedges * v0, v0 from
-    ``tref``) and written to ``dst`` sorted by class (stable counting sort).
-    Class bounds are the exact maxima of |x| in each class.  On data already
-    sorted with the same edges, com = 0 and scale = 1 this is the identity."""
-    ns = start.shape[0] - 1
+def _class_edges(s, mass, tref, cedges, edge2):
+    """Squared speed-class edges of species s: cedges * v0, v0 = sqrt(2 tref/m)."""
+    v02 = 2.0 * tref[s] / mass[s]
+    for m in range(cedges.shape[0]):
+        edge2[s, m] = cedges[m] * cedges[m] * v02
+
+
+@njit(cache=True)
+def _classify(src, start, mass, com, scale, tref, cedges, edge2, cls_n, cls_of, dtag):
+    """Speed class of every row of x = (src - com) * scale (edges cedges * v0,
+    v0 from ``tref``) in cls_of, class sizes per species in cls_n."""
     dim = len(dtag)
-    nk = cls_b.shape[1]
-    for s in range(ns):
-        v02 = 2.0 * tref[s] / mass[s]
-        for m in range(nk - 1):
-            edge2[s, m] = cedges[m] * cedges[m] * v02
+    nk = cls_n.shape[1]
+    for s in range(start.shape[0] - 1):
+        _class_edges(s, mass, tref, cedges, edge2)
         for m in range(nk):
-            ccount[m] = 0
-            cls_b[s, m] = 0.0
-        a2 = 0.0
-        a4 = 0.0
-        mx = 0.0
+            cls_n[s, m] = 0
         for p in range(start[s], start[s + 1]):
             w = 0.0
             for c in range(dim):
                 x = (src[p, c] - com[c]) * scale
                 w += x * x
-            a2 += w
-            a4 += w * w
-            if w > mx:
-                mx = w
             m = 0
             for mm in range(nk - 1):
                 m += w > edge2[s, mm]
-            ccount[m] += 1
-            if w > cls_b[s, m]:
-                cls_b[s, m] = w
-            cls_of[p - start[s]] = m
-        e2[s] = a2
-        e4[s] = a4
-        vmax2[s] = mx
+            cls_n[s, m] += 1
+            cls_of[p] = m
+
+
+@njit(cache=True)
+def _scatter(src, dst, start, com, scale, cls_n, cls_of, cls_start, cls_b, cls_cum, bsum,
+             cfill, e2, e4, vmax2, dtag):
+    """Write x = (src - com) * scale to ``dst`` sorted by class within each species
+    (stable counting sort on cls_of), with the class starts, the exact class
+    bounds (max |x| of the members) and the moments sum |x|^2, sum |x|^4, max |x|^2."""
+    dim = len(dtag)
+    nk = cls_n.shape[1]
+    for s in range(start.shape[0] - 1):
         pos = start[s]
         for m in range(nk):
             cls_start[s, m] = pos
             cfill[m] = pos
-            pos += ccount[m]
-            cls_b[s, m] = math.sqrt(cls_b[s, m])
+            pos += cls_n[s, m]
+            cls_b[s, m] = 0.0
         cls_start[s, nk] = pos
+        a2 = 0.0
+        a4 = 0.0
+        mx = 0.0
         for p in range(start[s], start[s + 1]):
-            m = cls_of[p - start[s]]
+            m = cls_of[p]
             q = cfill[m]
+            w = 0.0
             for c in range(dim):
-                dst[q, c] = (src[p, c] - com[c]) * scale
+                x = (src[p, c] - com[c]) * scale
+                dst[q, c] = x
+                w += x * x
             cfill[m] = q + 1
+            a2 += w
+            a4 += w * w
+            if w > mx:
+                mx = w
+            if w > cls_b[s, m]:
+                cls_b[s, m] = w
+        e2[s] = a2
+        e4[s] = a4
+        vmax2[s] = mx
+        for m in range(nk):
+            cls_b[s, m] = math.sqrt(cls_b[s, m])
         _class_weights(s, cls_start, cls_b, cls_cum, bsum)
 
 
 @njit(cache=True)
-def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, hist,
+def _layout_bounds(v, start, layout, cls_start, cls_b, cls_cum, bsum, dtag):
+    """Class starts from a saved ``layout`` and their exact bounds from the rows."""
+    dim = len(dtag)
+    nk = cls_b.shape[1]
+    for s in range(start.shape[0] - 1):
+        for m in range(nk + 1):
+            cls_start[s, m] = layout[s, m]
+        for m in range(nk):
+            b = 0.0
+            for p in range(cls_start[s, m], cls_start[s, m + 1]):
+                w = 0.0
+                for c in range(dim):
+                    w += v[p, c] * v[p, c]
+                if w > b:
+                    b = w
+            cls_b[s, m] = math.sqrt(b)
+        _class_weights(s, cls_start, cls_b, cls_cum, bsum)
+
+
+@njit(cache=True)
+def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, tally, hist,
               pi, pj, pk, ap, aq, nu_w, fpar, ipar, cedges, scratch, zx, zr,
               n_steps, step0, rec_t, rec_T, rec_q, rec_lns, dtag):
     """Advance ``n_steps`` steps; each step is a collision phase of duration
@@ -390,7 +433,10 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
 
     fpar = [step (collisions per particle), xi0^2, target mixture T,
             bath T, histogram half-width (in units of v0)]
-    ipar = [mode, bath species (-1 none), hist_every, hist_from (global step)]
+    ipar = [mode, bath species (-1 none), hist_every, hist_from (global step),
+            white-noise kick (KICK_THREE_POINT or KICK_GAUSSIAN)]
+    layout = the class starts of the rows of ``v`` (species x classes + 1), as
+    the last sweep left them; layout[0, 0] < 0 for a fresh state (sorted first).
     clock = [t (candidate clock), t_sweep (time of the last sweep)]
     tally = [candidates, steps done]
     tref = temperatures that set the speed-class edges of the current order.
@@ -422,12 +468,10 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
     cls_cum = np.empty((ns, nk))
     cls_start = np.empty((ns, nk + 1), dtype=np.int64)
     bsum = np.empty(ns)
-    ccount = np.empty(nk, dtype=np.int64)
+    cls_n = np.empty((ns, nk), dtype=np.int64)
     cfill = np.empty(nk, dtype=np.int64)
-    nmax = 0
-    for s in range(ns):
-        nmax = max(nmax, start[s + 1] - start[s])
-    cls_of = np.empty(nmax, dtype=np.int8)
+    cls_of = np.empty(v.shape[0], dtype=np.int8)
+    gaussian = ipar[4] == KICK_GAUSSIAN
     g = np.empty(dim)
     buf = np.empty(dim)
     com = np.zeros(dim)
@@ -455,12 +499,22 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
     t = clock[0]
     t_sweep = clock[1]
     ncand = tally[0]
-    # the classes of the saved order (identity on the data, rebuilds the tables)
-    _partition(v, scratch, start, mass, com, 1.0, tref, cedges, edge2, cls_start, cls_b,
-               cls_cum, bsum, cls_of, ccount, cfill, e2, e4, vm2, dtag)
-    cur = scratch
-    alt = v
-    in_scratch = True
+    if layout[0, 0] >= 0:
+        # the classes of the saved order, as the last sweep left them
+        for s in range(ns):
+            _class_edges(s, mass, tref, cedges, edge2)
+        _layout_bounds(v, start, layout, cls_start, cls_b, cls_cum, bsum, dtag)
+        cur = v
+        alt = scratch
+        in_scratch = False
+    else:
+        # a fresh state: sort into classes first
+        _classify(v, start, mass, com, 1.0, tref, cedges, edge2, cls_n, cls_of, dtag)
+        _scatter(v, scratch, start, com, 1.0, cls_n, cls_of, cls_start, cls_b, cls_cum, bsum,
+                 cfill, e2, e4, vm2, dtag)
+        cur = scratch
+        alt = v
+        in_scratch = True
     for r in range(n_steps):
         # ---- step length from the Gaussian collision frequency at the current T
         nu = 0.0
@@ -723,23 +777,36 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
         for c in range(dim):
             com[c] = 0.0
             mom[c] = 0.0
+        for s in range(ns):
+            tref[s] = temps[s]
         if mode == 1:
-            # one pass: moments before the kick, the kick, the momentum after it
+            # one pass: moments before the kick, the kick, the momentum after it,
+            # the speed class after it (about the frame before the kick, whose
+            # centre-of-mass velocity is zero: the exact bounds come after the
+            # centre of mass is removed, in the scatter)
             amp = math.sqrt(xi2 * dt)
-            # one 64-bit draw gives two normals: each 32-bit half gives the layer
-            # (low 7 bits) and a 25-bit abscissa; the rare slow branch gets the half
-            # as a 64-bit word with the same layer and abscissa
+            amp3 = amp * KICK_UNIT
+            # one 64-bit draw gives two kicks: a 32-bit half each; a Gaussian kick
+            # takes from its half the ziggurat layer (low 7 bits) and a 25-bit
+            # abscissa; the rare slow branch gets the half as a 64-bit word with
+            # the same layer and abscissa
             spare = np.uint64(0)
             have = False
             for s in range(ns):
+                _class_edges(s, mass, tref, cedges, edge2)
+                for m in range(nk):
+                    cls_n[s, m] = 0
                 a2 = 0.0
                 a4 = 0.0
+                mo0 = 0.0
+                mo1 = 0.0
+                mo2 = 0.0
                 for p in range(start[s], start[s + 1]):
                     w = 0.0
+                    wk = 0.0
                     for c in range(dim):
                         x = cur[p, c]
                         w += x * x
-                        # ziggurat fast path written out (a call costs ~10x the draw)
                         if have:
                             h = spare
                         else:
@@ -747,20 +814,40 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
                             h = rr >> _U32
                             spare = rr & _M32
                         have = not have
-                        u = float(h >> _U7) * _TO_UNIT25 - 1.0
-                        li = int(h & _U127)
-                        if abs(u) < zr[li]:
-                            z = u * zx[li]
+                        if gaussian:
+                            # ziggurat fast path written out (a call costs ~10x the draw)
+                            u = float(h >> _U7) * _TO_UNIT25 - 1.0
+                            li = int(h & _U127)
+                            if abs(u) < zr[li]:
+                                z = u * zx[li]
+                            else:
+                                z, s0, s1, s2, s3 = _normal_slow(
+                                    ((h >> _U7) << _U39) | (h & _U127), s0, s1, s2, s3, zx, zr)
+                            x += amp * z
                         else:
-                            z, s0, s1, s2, s3 = _normal_slow(
-                                ((h >> _U7) << _U39) | (h & _U127), s0, s1, s2, s3, zx, zr)
-                        x += amp * z
+                            x += amp3 * float((h >= _KICK_HI) - (h < _KICK_LO))
                         cur[p, c] = x
-                        mom[c] += mass[s] * x
+                        wk += x * x
+                        # momentum in registers for the first three components
+                        if c == 0:
+                            mo0 += x
+                        elif c == 1:
+                            mo1 += x
+                        elif c == 2:
+                            mo2 += x
+                        else:
+                            mom[c] += mass[s] * x
                     a2 += w
                     a4 += w * w
+                    m = 0
+                    for mm in range(nk - 1):
+                        m += wk > edge2[s, mm]
+                    cls_n[s, m] += 1
+                    cls_of[p] = m
                 e2b[s] = a2
                 e4b[s] = a4
+                for c in range(min(dim, 3)):
+                    mom[c] += mass[s] * (mo0 if c == 0 else (mo1 if c == 1 else mo2))
             for c in range(dim):
                 com[c] = mom[c] / mtot
         elif mode == 2:
@@ -792,10 +879,10 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
                     else:
                         z, s0, s1, s2, s3 = _normal_slow(rr, s0, s1, s2, s3, zx, zr)
                     cur[p, c] = sd * z
-        for s in range(ns):
-            tref[s] = temps[s]
-        _partition(cur, alt, start, mass, com, scale, tref, cedges, edge2, cls_start, cls_b,
-                   cls_cum, bsum, cls_of, ccount, cfill, e2, e4, vmax2, dtag)
+        if mode != 1:
+            _classify(cur, start, mass, com, scale, tref, cedges, edge2, cls_n, cls_of, dtag)
+        _scatter(cur, alt, start, com, scale, cls_n, cls_of, cls_start, cls_b, cls_cum, bsum,
+                 cfill, e2, e4, vmax2, dtag)
         tmp_arr = cur
         cur = alt
         alt = tmp_arr
@@ -829,6 +916,9 @@ def run_steps(v, start, mass, rng, vmax2, temps, tref, clock, counts, tally, his
                             hist[s, bi] += 1.0
     if in_scratch:
         v[:, :] = scratch
+    for s in range(ns):
+        for m in range(nk + 1):
+            layout[s, m] = cls_start[s, m]
     rng[0], rng[1], rng[2], rng[3] = s0, s1, s2, s3
     clock[0] = t
     clock[1] = t_sweep

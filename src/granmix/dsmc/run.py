@@ -214,7 +214,7 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
              burn_in: float | None = None, seed: int = 1, workers: int = 1,
              checkpoint=None, checkpoint_interval: float = 10.0, resume: bool = False,
              progress: bool = False, samples: float = 1.0, step: float | None = None,
-             initial_temperatures=None) -> DSMCResult:
+             initial_temperatures=None, kick: str = "three-point") -> DSMCResult:
     """DSMC of the homogeneous Boltzmann-Enskog equation of ``mixture`` under ``heating``.
 
     Parameters
@@ -241,6 +241,10 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
         noise, whose splitting error is O(step^2) (docs/dsmc.md), 2 otherwise.
     initial_temperatures : (N,) starting temperatures (default: the theory's
         steady state; all 1 without heating).
+    kick : white-noise kicks, one per velocity component and step, of variance
+        xi0^2 dt: "three-point" (-1, 0, +1 times sqrt(3 xi0^2 dt) with
+        probabilities 1/6, 2/3, 1/6: the first four moments of the Gaussian, so
+        the splitting stays second order; the default, cheaper) or "gaussian".
     """
     if not isinstance(mixture, Mixture):
         raise ParameterError("mixture: expected a granmix Mixture")
@@ -264,7 +268,8 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
         float(x) for x in np.asarray(initial_temperatures, dtype=float).ravel())
     cfgs = [Config(mixture=mixture, heating=heating, particles=particles,
                    collisions=float(collisions) / workers, burn_in=burn, step=float(step),
-                   samples=float(samples), seed=seed, replica=k, initial_temperatures=init)
+                   samples=float(samples), seed=seed, replica=k, initial_temperatures=init,
+                   kick=kick)
             for k in range(workers)]
     Replica(cfgs[0])  # validate everything here, before any process starts
     paths = [None if checkpoint is None else replica_checkpoint_path(checkpoint, k, workers)
