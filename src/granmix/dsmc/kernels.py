@@ -29,6 +29,7 @@ __all__ = ["seed_state", "ZIG_X", "ZIG_R", "normals", "uniforms", "run_steps",
 MODE_NONE, MODE_WHITE_NOISE, MODE_FREE_COOLING, MODE_BATH = 0, 1, 2, 3
 KICK_THREE_POINT, KICK_GAUSSIAN = 0, 1
 
+_U0 = np.uint64(0)
 _U1 = np.uint64(1)
 _U7 = np.uint64(7)
 _U9 = np.uint64(9)
@@ -539,43 +540,44 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
             # when its turn comes, so the tables' changes in between count.  Words
             # left at the end of the step are dropped (the step is the unit of the
             # random stream, as of checkpoints).
-            # The pair choice is written out at each of its three places on
-            # purpose: factored into an inline="always" function returning the
-            # tuple, the kernel ran 27-44 % slower (1e4 / 1e6 particles, measured).
+            # The pair choice is written out at each of its places on purpose:
+            # factored into an inline="always" function returning the tuple, the
+            # kernel ran 27-44 % slower (1e4 / 1e6 particles, measured).  Indices
+            # are unsigned: numba then leaves out the negative-index wraparound
+            # (measured: a candidate 25 % cheaper).
             for sl in range(LOOKAHEAD):
-                rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                ring_a[sl] = rr
-                rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                ring_b[sl] = rr
-                ra = ring_a[sl]
-                rb = rr
-                x_ = float(ra >> _U32) * _TO_UNIT32 * rate
-                k_ = 0
-                for kk in range(npair - 1):
-                    k_ += x_ >= tcum[kk + 1]
-                i_ = pi[k_]
-                j_ = pj[k_]
-                x_ -= tcum[k_]
-                x_ *= ipk[k_]
-                same_ = i_ == j_
-                bij_ = ncount[j_] * bsum[i_]
-                first_ = same_ | (x_ < bij_)
-                ws_ = i_ if first_ else j_
-                us_ = j_ if first_ else i_
-                y_ = (x_ if first_ else x_ - bij_) * (inv_n1[i_] if same_ else inv_n[us_])
-                m_ = 0
-                for mm in range(nk - 1):
-                    m_ += y_ >= cls_cum[ws_, mm]
-                lo_ = cls_start[ws_, m_]
-                n_m_ = cls_start[ws_, m_ + 1] - lo_
-                sm_ = 1 if same_ else 0
-                pw_ = lo_ + np.int64(((rb >> _U32) * np.uint64(n_m_)) >> _U32)
-                pu_ = start[us_] + np.int64(((rb & _M32) * np.uint64(start[us_ + 1] - start[us_] - sm_)) >> _U32)
-                pu_ += sm_ * (1 if pu_ >= pw_ else 0)
-                _prefetch(cur, pw_, 0)
-                _prefetch(cur, pw_, dim - 1)
-                _prefetch(cur, pu_, 0)
-                _prefetch(cur, pu_, dim - 1)
+                ra, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                rb, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                ring_a[sl] = ra
+                ring_b[sl] = rb
+                if prefetch:
+                    x_ = float(ra >> _U32) * _TO_UNIT32 * rate
+                    k_ = _U0
+                    for kk in range(1, npair):
+                        k_ += np.uint64(x_ >= tcum[np.uint64(kk)])
+                    i_ = np.uint64(pi[k_])
+                    j_ = np.uint64(pj[k_])
+                    x_ = (x_ - tcum[k_]) * ipk[k_]
+                    same_ = i_ == j_
+                    bij_ = ncount[j_] * bsum[i_]
+                    first_ = same_ | (x_ < bij_)
+                    ws_ = i_ if first_ else j_
+                    us_ = j_ if first_ else i_
+                    y_ = (x_ if first_ else x_ - bij_) * (inv_n1[i_] if same_ else inv_n[us_])
+                    m_ = _U0
+                    for mm in range(nk - 1):
+                        m_ += np.uint64(y_ >= cls_cum[ws_, np.uint64(mm)])
+                    lo_ = np.uint64(cls_start[ws_, m_])
+                    n_m_ = np.uint64(cls_start[ws_, m_ + _U1]) - lo_
+                    sm_ = np.uint64(same_)
+                    pw_ = lo_ + (((rb >> _U32) * n_m_) >> _U32)
+                    u0_ = np.uint64(start[us_])
+                    pu_ = u0_ + (((rb & _M32) * (np.uint64(start[us_ + _U1]) - u0_ - sm_)) >> _U32)
+                    pu_ += sm_ & np.uint64(pu_ >= pw_)
+                    _prefetch(cur, pw_, 0)
+                    _prefetch(cur, pw_, dim - 1)
+                    _prefetch(cur, pu_, 0)
+                    _prefetch(cur, pu_, dim - 1)
             slot = 0
             while t + inv <= t_end:
                 t += inv
@@ -590,63 +592,63 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
                 if prefetch:
                     # the new candidate's rows, as the tables are now
                     x_ = float(ra >> _U32) * _TO_UNIT32 * rate
-                    k_ = 0
-                    for kk in range(npair - 1):
-                        k_ += x_ >= tcum[kk + 1]
-                    i_ = pi[k_]
-                    j_ = pj[k_]
-                    x_ -= tcum[k_]
-                    x_ *= ipk[k_]
+                    k_ = _U0
+                    for kk in range(1, npair):
+                        k_ += np.uint64(x_ >= tcum[np.uint64(kk)])
+                    i_ = np.uint64(pi[k_])
+                    j_ = np.uint64(pj[k_])
+                    x_ = (x_ - tcum[k_]) * ipk[k_]
                     same_ = i_ == j_
                     bij_ = ncount[j_] * bsum[i_]
                     first_ = same_ | (x_ < bij_)
                     ws_ = i_ if first_ else j_
                     us_ = j_ if first_ else i_
                     y_ = (x_ if first_ else x_ - bij_) * (inv_n1[i_] if same_ else inv_n[us_])
-                    m_ = 0
+                    m_ = _U0
                     for mm in range(nk - 1):
-                        m_ += y_ >= cls_cum[ws_, mm]
-                    lo_ = cls_start[ws_, m_]
-                    n_m_ = cls_start[ws_, m_ + 1] - lo_
-                    sm_ = 1 if same_ else 0
-                    pw_ = lo_ + np.int64(((rb >> _U32) * np.uint64(n_m_)) >> _U32)
-                    pu_ = start[us_] + np.int64(((rb & _M32) * np.uint64(start[us_ + 1] - start[us_] - sm_)) >> _U32)
-                    pu_ += sm_ * (1 if pu_ >= pw_ else 0)
+                        m_ += np.uint64(y_ >= cls_cum[ws_, np.uint64(mm)])
+                    lo_ = np.uint64(cls_start[ws_, m_])
+                    n_m_ = np.uint64(cls_start[ws_, m_ + _U1]) - lo_
+                    sm_ = np.uint64(same_)
+                    pw_ = lo_ + (((rb >> _U32) * n_m_) >> _U32)
+                    u0_ = np.uint64(start[us_])
+                    pu_ = u0_ + (((rb & _M32) * (np.uint64(start[us_ + _U1]) - u0_ - sm_)) >> _U32)
+                    pu_ += sm_ & np.uint64(pu_ >= pw_)
                     _prefetch(cur, pw_, 0)
                     _prefetch(cur, pw_, dim - 1)
                     _prefetch(cur, pu_, 0)
                     _prefetch(cur, pu_, dim - 1)
                 # this candidate, chosen with the current tables
                 x = float(wa >> _U32) * _TO_UNIT32 * rate
-                k = 0
-                for kk in range(npair - 1):
-                    k += x >= tcum[kk + 1]
-                i = pi[k]
-                j = pj[k]
-                x -= tcum[k]
-                x *= ipk[k]
+                k = _U0
+                for kk in range(1, npair):
+                    k += np.uint64(x >= tcum[np.uint64(kk)])
+                i = np.uint64(pi[k])
+                j = np.uint64(pj[k])
+                x = (x - tcum[k]) * ipk[k]
                 same = i == j
                 bij = ncount[j] * bsum[i]
                 first = same | (x < bij)
                 ws = i if first else j
                 us = j if first else i
                 y = (x if first else x - bij) * (inv_n1[i] if same else inv_n[us])
-                m = 0
+                m = _U0
                 for mm in range(nk - 1):
-                    m += y >= cls_cum[ws, mm]
-                lo = cls_start[ws, m]
-                n_m = cls_start[ws, m + 1] - lo
-                sm = 1 if same else 0
-                pw = lo + np.int64(((wb >> _U32) * np.uint64(n_m)) >> _U32)
-                pu = start[us] + np.int64(((wb & _M32) * np.uint64(start[us + 1] - start[us] - sm)) >> _U32)
-                pu += sm * (1 if pu >= pw else 0)
-                if n_m == 0:
+                    m += np.uint64(y >= cls_cum[ws, np.uint64(mm)])
+                lo = np.uint64(cls_start[ws, m])
+                n_m = np.uint64(cls_start[ws, m + _U1]) - lo
+                sm = np.uint64(same)
+                pw = lo + (((wb >> _U32) * n_m) >> _U32)
+                u0 = np.uint64(start[us])
+                pu = u0 + (((wb & _M32) * (np.uint64(start[us + _U1]) - u0 - sm)) >> _U32)
+                pu += sm & np.uint64(pu >= pw)
+                if n_m == _U0:
                     continue  # only reachable through rounding at the top end
                 # the class the uniform particle sits in (by its row: after a
                 # collision a slower particle may stay in a faster class)
-                mu = 0
-                for mm in range(nk - 1):
-                    mu += pu >= cls_start[us, mm + 1]
+                mu = _U0
+                for mm in range(1, nk):
+                    mu += np.uint64(pu >= np.uint64(cls_start[us, np.uint64(mm)]))
                 p = pw if first else pu
                 q = pu if first else pw
                 mp = m if first else mu
@@ -700,7 +702,7 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
                 any_change = False
                 for side in range(2):
                     if side == 0:
-                        s = i
+                        sp = i
                         pos = p
                         other = q
                         w = wp
@@ -708,7 +710,7 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
                     else:
                         if b == 0.0:
                             break
-                        s = j
+                        sp = j
                         pos = q
                         other = p
                         w = wq
@@ -717,11 +719,13 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
                     # whose bound still holds (rebuilt at the next sweep)
                     kt = kf
                     for mm in range(nk - 1):
-                        kt += (w > edge2[s, mm]) & (mm >= kf)
+                        kt += np.uint64((w > edge2[sp, np.uint64(mm)]) & (np.uint64(mm) >= kf))
                     changed = kt != kf
                     kk = kf
                     while kk < kt:
-                        last = cls_start[s, kk + 1] - 1
+                        # the particle swaps with the last row of its class, whose
+                        # end then moves down by one: it is the next class's first
+                        last = np.uint64(cls_start[sp, kk + _U1]) - _U1
                         if last != pos:
                             for c in range(dim):
                                 tmp = cur[pos, c]
@@ -730,30 +734,19 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
                             if other == last:
                                 other = pos
                             pos = last
-                        cls_start[s, kk + 1] -= 1
-                        kk += 1
-                    while kk > kt:
-                        first = cls_start[s, kk]
-                        if first != pos:
-                            for c in range(dim):
-                                tmp = cur[pos, c]
-                                cur[pos, c] = cur[first, c]
-                                cur[first, c] = tmp
-                            if other == first:
-                                other = pos
-                            pos = first
-                        cls_start[s, kk] += 1
-                        kk -= 1
-                    if w > cls_b[s, kt] * cls_b[s, kt]:
-                        cls_b[s, kt] = math.sqrt(w)
+                        cls_start[sp, kk + _U1] -= 1
+                        kk += _U1
+                    if w > cls_b[sp, kt] * cls_b[sp, kt]:
+                        cls_b[sp, kt] = math.sqrt(w)
                         changed = True
                     if changed:
                         any_change = True
                         tot = 0.0
                         for mm in range(nk):
-                            tot += (cls_start[s, mm + 1] - cls_start[s, mm]) * cls_b[s, mm]
-                            cls_cum[s, mm] = tot
-                        bsum[s] = tot
+                            um = np.uint64(mm)
+                            tot += (cls_start[sp, um + _U1] - cls_start[sp, um]) * cls_b[sp, um]
+                            cls_cum[sp, um] = tot
+                        bsum[sp] = tot
                     if side == 0:
                         p = pos
                         q = other
