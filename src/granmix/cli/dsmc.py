@@ -25,6 +25,10 @@ from granmix.cli.options import (dump_json, heating_from_options, mixture_from_o
 @click.option("--step", type=float, default=None,
               help="Collisions per particle between heating sweeps "
                    "(default 0.5 for white noise, 2 otherwise).")
+@click.option("--kick", type=click.Choice(["three-point", "gaussian"]), default="three-point",
+              show_default=True,
+              help="White-noise kicks: three-point (the Gaussian's first four moments, "
+                   "cheaper) or Gaussian.")
 @click.option("--samples", type=float, default=1.0, show_default=True,
               help="Interval of the reported time series, collisions per particle.")
 @click.option("--checkpoint", type=click.Path(dir_okay=False), default=None,
@@ -38,7 +42,7 @@ from granmix.cli.options import (dump_json, heating_from_options, mixture_from_o
 @click.option("--series/--no-series", default=True, show_default=True,
               help="Include time series and histograms in the JSON output.")
 def dsmc(dim, mass, diameter, density, alpha, chi, packing, heating, noise, temperature, bath,
-         tracer, particles, collisions, burn_in, seed, workers, step, samples, checkpoint,
+         tracer, particles, collisions, burn_in, seed, workers, step, kick, samples, checkpoint,
          checkpoint_interval, resume, quiet, as_json, series):
     """Direct Simulation Monte Carlo of the homogeneous inelastic mixture.
 
@@ -61,7 +65,7 @@ def dsmc(dim, mass, diameter, density, alpha, chi, packing, heating, noise, temp
     result = simulate(mixture, heat, particles=particles, collisions=collisions,
                       burn_in=burn_in, seed=seed, workers=workers, checkpoint=checkpoint,
                       checkpoint_interval=checkpoint_interval, resume=resume,
-                      progress=not quiet, samples=samples, **kwargs)
+                      progress=not quiet, samples=samples, kick=kick, **kwargs)
     if not quiet:
         for msg in result.messages:
             click.echo(msg, err=True)

@@ -48,11 +48,22 @@ _TO_UNIT25 = 2.0 / 33554432.0  # 2 x 2^-25
 _U39 = np.uint64(39)
 _TO_UNIT31 = 2.0 / 4294967296.0  # 2 x 2^-32
 #: three-point kicks: -1, 0, +1 (times sqrt(3) sigma) with probabilities
-#: 1/6, 2/3, 1/6, from a 32-bit word h: h < _KICK_LO gives -1, h >= _KICK_HI +1
-_KICK_LO = np.uint64(715827883)  # round(2^32 / 6)
-_KICK_HI = np.uint64(4294967296 - 715827883)
-#: the kick's unit: variance exactly sigma^2 (P(+1) = P(-1) = _KICK_LO / 2^32)
-KICK_UNIT = math.sqrt(4294967296.0 / (2.0 * 715827883))
+#: 1/6, 2/3, 1/6, from a 21-bit field h of a draw (three per 64-bit draw):
+#: h < _KICK_LO gives -1, h >= _KICK_HI gives +1
+_M21 = np.uint64((1 << 21) - 1)
+_U21 = np.uint64(21)
+_KICK_LO = np.uint64(349525)  # round(2^21 / 6): P(-1) = P(+1) = 349525 / 2^21
+_KICK_HI = np.uint64((1 << 21) - 349525)
+#: the kick's unit: variance exactly sigma^2, fourth moment 3 sigma^4 (1 + 1.9e-6)
+KICK_UNIT = math.sqrt(float(1 << 21) / (2.0 * 349525))
+
+
+@njit(cache=True, inline="always")
+def three_point(h):
+    """-1.0, 0.0 or +1.0 from the 21-bit field ``h`` (branch-free)."""
+    return float(np.int64(h >= _KICK_HI) - np.int64(h < _KICK_LO))
+
+
 #: candidates drawn ahead (their rows are prefetched); a power of 2
 LOOKAHEAD = 16
 #: velocity arrays at least this large (bytes) get their candidate rows prefetched
@@ -350,7 +361,7 @@ def _classify(src, start, mass, com, scale, tref, cedges, edge2, cls_n, cls_of, 
         _class_edges(s, mass, tref, cedges, edge2)
         for m in range(nk):
             cls_n[s, m] = 0
-        for p in range(start[s], start[s + 1]):
+        for p in range(np.uint64(start[s]), np.uint64(start[s + 1])):
             w = 0.0
             for c in range(dim):
                 x = (src[p, c] - com[c]) * scale
@@ -381,15 +392,15 @@ def _scatter(src, dst, start, com, scale, cls_n, cls_of, cls_start, cls_b, cls_c
         a2 = 0.0
         a4 = 0.0
         mx = 0.0
-        for p in range(start[s], start[s + 1]):
+        for p in range(np.uint64(start[s]), np.uint64(start[s + 1])):
             m = cls_of[p]
-            q = cfill[m]
+            q = np.uint64(cfill[m])
             w = 0.0
             for c in range(dim):
                 x = (src[p, c] - com[c]) * scale
                 dst[q, c] = x
                 w += x * x
-            cfill[m] = q + 1
+            cfill[m] = q + _U1
             a2 += w
             a4 += w * w
             if w > mx:
@@ -414,7 +425,7 @@ def _layout_bounds(v, start, layout, cls_start, cls_b, cls_cum, bsum, dtag):
             cls_start[s, m] = layout[s, m]
         for m in range(nk):
             b = 0.0
-            for p in range(cls_start[s, m], cls_start[s, m + 1]):
+            for p in range(np.uint64(cls_start[s, m]), np.uint64(cls_start[s, m + 1])):
                 w = 0.0
                 for c in range(dim):
                     w += v[p, c] * v[p, c]
@@ -779,12 +790,13 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
             # centre of mass is removed, in the scatter)
             amp = math.sqrt(xi2 * dt)
             amp3 = amp * KICK_UNIT
-            # one 64-bit draw gives two kicks: a 32-bit half each; a Gaussian kick
-            # takes from its half the ziggurat layer (low 7 bits) and a 25-bit
-            # abscissa; the rare slow branch gets the half as a 64-bit word with
-            # the same layer and abscissa
-            spare = np.uint64(0)
+            # three-point kicks: three 21-bit fields per 64-bit draw (a particle's
+            # d kicks start a new draw); Gaussian kicks: a 32-bit half each, the
+            # ziggurat layer (low 7 bits) and a 25-bit abscissa; the rare slow
+            # branch gets the half as a 64-bit word with the same layer and abscissa
+            spare = _U0
             have = False
+            r3 = _U0
             for s in range(ns):
                 _class_edges(s, mass, tref, cedges, edge2)
                 for m in range(nk):
@@ -794,20 +806,20 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
                 mo0 = 0.0
                 mo1 = 0.0
                 mo2 = 0.0
-                for p in range(start[s], start[s + 1]):
+                for p in range(np.uint64(start[s]), np.uint64(start[s + 1])):
                     w = 0.0
                     wk = 0.0
                     for c in range(dim):
                         x = cur[p, c]
                         w += x * x
-                        if have:
-                            h = spare
-                        else:
-                            rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                            h = rr >> _U32
-                            spare = rr & _M32
-                        have = not have
                         if gaussian:
+                            if have:
+                                h = spare
+                            else:
+                                rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                                h = rr >> _U32
+                                spare = rr & _M32
+                            have = not have
                             # ziggurat fast path written out (a call costs ~10x the draw)
                             u = float(h >> _U7) * _TO_UNIT25 - 1.0
                             li = int(h & _U127)
@@ -818,7 +830,10 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
                                     ((h >> _U7) << _U39) | (h & _U127), s0, s1, s2, s3, zx, zr)
                             x += amp * z
                         else:
-                            x += amp3 * float((h >= _KICK_HI) - (h < _KICK_LO))
+                            if c % 3 == 0:
+                                r3, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                            x += amp3 * three_point(r3 & _M21)
+                            r3 >>= _U21
                         cur[p, c] = x
                         wk += x * x
                         # momentum in registers for the first three components
@@ -847,7 +862,7 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
             emix = 0.0
             for s in range(ns):
                 a2 = 0.0
-                for p in range(start[s], start[s + 1]):
+                for p in range(np.uint64(start[s]), np.uint64(start[s + 1])):
                     for c in range(dim):
                         x = cur[p, c]
                         a2 += x * x
@@ -862,7 +877,7 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
             lns = scale - 1.0
         elif mode == 3:
             sd = math.sqrt(t_bath / mass[bath])
-            for p in range(start[bath], start[bath + 1]):
+            for p in range(np.uint64(start[bath]), np.uint64(start[bath + 1])):
                 for c in range(dim):
                     rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
                     u = 2.0 * _unit(rr) - 1.0
@@ -902,7 +917,7 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
             for s in range(ns):
                 v0 = math.sqrt(2.0 * temps[s] / mass[s])
                 bscale = nbins / (2.0 * hwidth * v0)
-                for p in range(start[s], start[s + 1]):
+                for p in range(np.uint64(start[s]), np.uint64(start[s + 1])):
                     for c in range(dim):
                         bi = int(math.floor((cur[p, c] + hwidth * v0) * bscale))
                         if 0 <= bi < nbins:
