@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from numba import njit
 
 from granmix import Mixture
 from granmix.dsmc import kernels as K
@@ -103,3 +104,25 @@ def test_pair_counting_same_species():
     # momentum weights: m_i ap = m_j aq
     m = mix.mass
     assert np.allclose(m[pi] * ap, m[pj] * aq)
+
+
+@njit
+def _three_point_counts():
+    counts = np.zeros(3, dtype=np.int64)
+    for h in range(1 << 21):
+        counts[int(K.three_point(np.uint64(h))) + 1] += 1
+    return counts
+
+
+def test_three_point_kick_has_the_gaussian_moments():
+    # every 21-bit field: exactly 349525 give -1 and as many +1 (symmetric, so all
+    # odd moments vanish), the rest 0
+    n_minus, n_zero, n_plus = _three_point_counts()
+    assert n_minus == n_plus == int(K._KICK_LO)
+    assert n_minus + n_zero + n_plus == 1 << 21
+    p = n_plus / 2**21
+    assert abs(p - 1 / 6) < 1e-6
+    # scaled by KICK_UNIT: variance 1 (to rounding), fourth moment 3 (to 2e-6):
+    # the Gaussian's moments up to the fourth, so the splitting stays second order
+    assert abs(2 * p * K.KICK_UNIT**2 - 1) < 1e-15
+    assert abs(2 * p * K.KICK_UNIT**4 / 3 - 1) < 2e-6
