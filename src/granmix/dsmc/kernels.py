@@ -727,30 +727,31 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
                         w = wq
                         kf = mq
                     # up only: a particle that slowed down stays in its class,
-                    # whose bound still holds (rebuilt at the next sweep)
-                    kt = kf
-                    for mm in range(nk - 1):
-                        kt += np.uint64((w > edge2[sp, np.uint64(mm)]) & (np.uint64(mm) >= kf))
-                    changed = kt != kf
-                    kk = kf
-                    while kk < kt:
-                        # the particle swaps with the last row of its class, whose
-                        # end then moves down by one: it is the next class's first
-                        last = np.uint64(cls_start[sp, kk + _U1]) - _U1
-                        if last != pos:
-                            for c in range(dim):
-                                tmp = cur[pos, c]
-                                cur[pos, c] = cur[last, c]
-                                cur[last, c] = tmp
-                            if other == last:
-                                other = pos
-                            pos = last
-                        cls_start[sp, kk + _U1] -= 1
-                        kk += _U1
-                    if w > cls_b[sp, kt] * cls_b[sp, kt]:
-                        cls_b[sp, kt] = math.sqrt(w)
-                        changed = True
-                    if changed:
+                    # whose bound still holds (rebuilt at the next sweep).  A
+                    # class's bound never exceeds its upper edge, so a particle
+                    # within its class's bound neither moves nor raises it
+                    if w > cls_b[sp, kf] * cls_b[sp, kf]:
+                        kt = kf
+                        for mm in range(nk - 1):
+                            kt += np.uint64((w > edge2[sp, np.uint64(mm)]) & (np.uint64(mm) >= kf))
+                        kk = kf
+                        while kk < kt:
+                            # the particle swaps with the last row of its class,
+                            # whose end then moves down by one: it is the next
+                            # class's first row
+                            last = np.uint64(cls_start[sp, kk + _U1]) - _U1
+                            if last != pos:
+                                for c in range(dim):
+                                    tmp = cur[pos, c]
+                                    cur[pos, c] = cur[last, c]
+                                    cur[last, c] = tmp
+                                if other == last:
+                                    other = pos
+                                pos = last
+                            cls_start[sp, kk + _U1] -= 1
+                            kk += _U1
+                        if w > cls_b[sp, kt] * cls_b[sp, kt]:
+                            cls_b[sp, kt] = math.sqrt(w)
                         any_change = True
                         tot = 0.0
                         for mm in range(nk):
