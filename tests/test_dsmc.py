@@ -97,6 +97,21 @@ def test_white_noise_binary_matches_theory(dim):
     assert 0.5 < res.collisions_per_particle / 200 < 1.5
 
 
+def test_three_point_and_gaussian_kicks_agree():
+    # both kicks have the Gaussian's moments up to the fourth: the same steady
+    # state, to the splitting's O(step^2), even at a large step
+    mix = Mixture.binary(2.0, 1.0, 1.0, 0.9, dim=3)
+    runs = [simulate(mix, WhiteNoise(), particles=20000, collisions=300, burn_in=20, seed=13,
+                     step=1.0, kick=kick) for kick in ("three-point", "gaussian")]
+    a, b = runs
+    assert abs(a.temperature_ratio - b.temperature_ratio) <= 3 * math.hypot(
+        a.temperature_ratio_err, b.temperature_ratio_err) + 2e-4
+    for i in range(2):
+        assert abs(a.temperatures[i] - b.temperatures[i]) <= 3 * math.hypot(
+            a.temperatures_err[i], b.temperatures_err[i]) + 2e-4
+        assert abs(a.a2[i] - b.a2[i]) <= 3 * math.hypot(a.a2_err[i], b.a2_err[i]) + 1e-3
+
+
 @pytest.mark.parametrize("dim", [2, 3])
 def test_free_cooling_binary_matches_theory(dim):
     mix = Mixture.binary(2.0, 1.0, 1.0, 0.9, dim=dim)
@@ -180,6 +195,7 @@ def test_to_dict_is_json_ready():
     ({"step": 0}, "step"),
     ({"samples": -1}, "samples"),
     ({"checkpoint_interval": 0}, "checkpoint_interval"),
+    ({"kick": "uniform"}, "kick"),
 ])
 def test_bad_parameters_name_themselves(kwargs, name):
     mix = Mixture.binary(2.0, 1.0, 1.0, 0.9)

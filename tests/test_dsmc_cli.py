@@ -69,3 +69,14 @@ def test_dsmc_corrupt_checkpoint_exits_2(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.startswith("Error: checkpoint:")
     assert ckpt.read_bytes() == b"\x00" * 100
+
+
+def test_dsmc_kick_option():
+    bad = _granmix("dsmc", "--quiet", "--kick", "uniform")
+    assert bad.returncode == 2
+    assert "'--kick'" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+    ok = _granmix("dsmc", "--mass", "1", "2", "--alpha", "0.9", "--particles", "2000",
+                  "--collisions", "20", "--burn-in", "5", "--kick", "gaussian", "--json",
+                  "--quiet", "--no-series")
+    assert ok.returncode == 0, ok.stderr
+    assert 0.8 < json.loads(ok.stdout)["temperature_ratio"] < 0.97

@@ -21,8 +21,8 @@ Algorithm (details and measured effects in docs/dsmc.md):
 * time advanced by 1/R per candidate, R the total majorant rate;
 * the run is cut into steps of ``step`` collisions per particle (from the
   Gaussian collision frequency at the current temperatures); after each
-  step a sweep applies the heating (white noise: one Gaussian kick of
-  variance xi0^2 dt per component, symmetric splitting; free cooling:
+  step a sweep applies the heating (white noise: one kick of variance
+  xi0^2 dt per component, three-point or Gaussian, symmetric splitting; free cooling:
   rescaling to the target mixture temperature; elastic bath: the bath
   species redrawn from its Maxwellian), removes the centre-of-mass
   velocity, rebuilds the speed classes and records the temperatures.

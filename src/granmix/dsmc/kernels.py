@@ -6,7 +6,8 @@ it into registers, advance it, and store it back, so that a run is a pure
 function of its state arrays (the basis of bit-for-bit checkpoint/resume).
 
 Layout: velocities ``v[(N, d)]`` sorted by species, species ``s`` occupying
-rows ``start[s]:start[s+1]``; no per-particle species label.
+rows ``start[s]:start[s+1]``, within a species by speed class (class starts
+in ``layout``, part of the state); no per-particle species label.
 
 Modes (``iparams[0]``): 0 no heating, 1 white noise, 2 free cooling with
 rescaling to a fixed mixture temperature, 3 elastic bath.
