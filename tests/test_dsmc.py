@@ -48,10 +48,14 @@ def test_elastic_2d_energy_and_momentum_conserved():
     assert _close(res.temperature_ratio, res.temperature_ratio_err, 1.0)
 
 
-def test_collision_counts_match_gaussian_rates():
-    """Accepted collisions per unit time match nu_i (absolute time units)."""
+@pytest.mark.parametrize("step", [2.0, 10.0])
+def test_collision_counts_match_gaussian_rates(step):
+    """Accepted collisions per unit time match nu_i (absolute time units).
+
+    At step 10 most particles leave their class's bound between two sweeps, so
+    most collisions involve the overflow stream of hot particles."""
     mix = Mixture.binary(2.0, 1.3, 2.0, 1.0, dim=3)
-    res = simulate(mix, None, particles=6000, collisions=40, burn_in=0, seed=8)
+    res = simulate(mix, None, particles=6000, collisions=40, burn_in=0, seed=8, step=step)
     c = res.collisions
     n = np.array([2000, 4000])
     t_total = res.time[-1]

@@ -65,10 +65,8 @@ def three_point(h):
     return float(np.int64(h >= _KICK_HI) - np.int64(h < _KICK_LO))
 
 
-#: candidates drawn ahead (their rows are prefetched); a power of 2
-LOOKAHEAD = 16
-#: velocity arrays at least this large (bytes) get their candidate rows prefetched
-PREFETCH_BYTES = 1 << 22
+#: main-stream candidates are drawn in halves of a ring of 2 HALF (a power of 2)
+HALF = 32
 
 
 @intrinsic
@@ -497,10 +495,19 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
     ncount = np.empty(ns)
     inv_n = np.empty(ns)
     inv_n1 = np.empty(ns)
-    ring_a = np.empty(LOOKAHEAD, dtype=np.uint64)
-    ring_b = np.empty(LOOKAHEAD, dtype=np.uint64)
-    # prefetching pays where the velocities do not stay in the core's cache
-    prefetch = v.shape[0] * dim * 8 >= PREFETCH_BYTES
+    ring_p = np.empty(2 * HALF, dtype=np.uint64)
+    ring_q = np.empty(2 * HALF, dtype=np.uint64)
+    ring_k = np.empty(2 * HALF, dtype=np.uint64)
+    ring_mp = np.empty(2 * HALF, dtype=np.uint64)
+    ring_mq = np.empty(2 * HALF, dtype=np.uint64)
+    ring_ok = np.empty(2 * HALF, dtype=np.bool_)
+    hot = np.zeros(v.shape[0], dtype=np.uint8)
+    hot_list = np.empty(v.shape[0], dtype=np.uint32)
+    hot_n = np.zeros((ns, nk), dtype=np.int64)
+    hot_b = np.zeros((ns, nk))
+    hot_cum = np.zeros((ns, nk))
+    xs = np.zeros(ns)
+    tcum1 = np.zeros(npair + 1)
     mtot = 0.0
     for s in range(ns):
         ncount[s] = start[s + 1] - start[s]
@@ -543,133 +550,174 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
             ntot += ncount[s]
         dt = step * ntot / nu
         t_end = t_sweep + dt
-        rate = _type_rates(pi, pj, pk, ncount, bsum, tcum)
         # ---- collision phase
+        # Selection tables fixed for the whole step: the classes and bounds of
+        # the sweep.  A particle whose speed after a collision exceeds its
+        # class's bound becomes "hot": its bound is then that of its class's
+        # hot group, hot_b (raised as needed), and the excess
+        # hot_b - cls_b is proposed by a second, overflow stream (the superposed
+        # streams give every pair the majorant b_p + b_q; exact thinning).
+        # The main stream's candidates are thus independent of the state: drawn
+        # in batches ahead, their pairs chosen once and their rows prefetched.
+        rate0 = _type_rates(pi, pj, pk, ncount, bsum, tcum)
+        for sp in range(ns):
+            xs[sp] = 0.0
+            for mm in range(nk):
+                hot_n[sp, mm] = 0
+                hot_b[sp, mm] = cls_b[sp, mm]
+                hot_cum[sp, mm] = 0.0
+        rate1 = 0.0
+        for kk in range(npair + 1):
+            tcum1[kk] = 0.0
+        rate = rate0
         if rate > 0.0:
             inv = 1.0 / rate
-            # candidates drawn LOOKAHEAD ahead: each new one's rows (as the tables
-            # are now) are prefetched; the pair is chosen again from the same words
-            # when its turn comes, so the tables' changes in between count.  Words
-            # left at the end of the step are dropped (the step is the unit of the
-            # random stream, as of checkpoints).
-            # The pair choice is written out at each of its places on purpose:
-            # factored into an inline="always" function returning the tuple, the
-            # kernel ran 27-44 % slower (1e4 / 1e6 particles, measured).  Indices
-            # are unsigned: numba then leaves out the negative-index wraparound
-            # (measured: a candidate 25 % cheaper).
-            for sl in range(LOOKAHEAD):
-                ra, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                rb, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                ring_a[sl] = ra
-                ring_b[sl] = rb
-                if prefetch:
-                    x_ = float(ra >> _U32) * _TO_UNIT32 * rate
-                    k_ = _U0
-                    for kk in range(1, npair):
-                        k_ += np.uint64(x_ >= tcum[np.uint64(kk)])
-                    i_ = np.uint64(pi[k_])
-                    j_ = np.uint64(pj[k_])
-                    x_ = (x_ - tcum[k_]) * ipk[k_]
-                    same_ = i_ == j_
-                    bij_ = ncount[j_] * bsum[i_]
-                    first_ = same_ | (x_ < bij_)
-                    ws_ = i_ if first_ else j_
-                    us_ = j_ if first_ else i_
-                    y_ = (x_ if first_ else x_ - bij_) * (inv_n1[i_] if same_ else inv_n[us_])
-                    m_ = _U0
-                    for mm in range(nk - 1):
-                        m_ += np.uint64(y_ >= cls_cum[ws_, np.uint64(mm)])
-                    lo_ = np.uint64(cls_start[ws_, m_])
-                    n_m_ = np.uint64(cls_start[ws_, m_ + _U1]) - lo_
-                    sm_ = np.uint64(same_)
-                    pw_ = lo_ + (((rb >> _U32) * n_m_) >> _U32)
-                    u0_ = np.uint64(start[us_])
-                    pu_ = u0_ + (((rb & _M32) * (np.uint64(start[us_ + _U1]) - u0_ - sm_)) >> _U32)
-                    pu_ += sm_ & np.uint64(pu_ >= pw_)
-                    _prefetch(cur, pw_, 0)
-                    _prefetch(cur, pw_, dim - 1)
-                    _prefetch(cur, pu_, 0)
-                    _prefetch(cur, pu_, dim - 1)
+            for sl in range(2 * HALF):
+                # a main-stream candidate from the step's fixed tables: pair
+                # type, side and class from wc, the two rows from wb
+                wb, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                wc, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                x_ = float(wc >> _U32) * _TO_UNIT32 * rate0
+                k_ = _U0
+                for kk in range(1, npair):
+                    k_ += np.uint64(x_ >= tcum[np.uint64(kk)])
+                i_ = np.uint64(pi[k_])
+                j_ = np.uint64(pj[k_])
+                x_ = (x_ - tcum[k_]) * ipk[k_]
+                same_ = i_ == j_
+                bij_ = ncount[j_] * bsum[i_]
+                first_ = same_ | (x_ < bij_)
+                ws_ = i_ if first_ else j_
+                us_ = j_ if first_ else i_
+                y_ = (x_ if first_ else x_ - bij_) * (inv_n1[i_] if same_ else inv_n[us_])
+                m_ = _U0
+                for mm in range(nk - 1):
+                    m_ += np.uint64(y_ >= cls_cum[ws_, np.uint64(mm)])
+                lo_ = np.uint64(cls_start[ws_, m_])
+                n_m_ = np.uint64(cls_start[ws_, m_ + _U1]) - lo_
+                sm_ = np.uint64(same_)
+                pw_ = lo_ + (((wb >> _U32) * n_m_) >> _U32)
+                u0_ = np.uint64(start[us_])
+                pu_ = u0_ + (((wb & _M32) * (np.uint64(start[us_ + _U1]) - u0_ - sm_)) >> _U32)
+                pu_ += sm_ & np.uint64(pu_ >= pw_)
+                mu_ = _U0
+                for mm in range(1, nk):
+                    mu_ += np.uint64(pu_ >= np.uint64(cls_start[us_, np.uint64(mm)]))
+                ring_p[sl] = pw_ if first_ else pu_
+                ring_q[sl] = pu_ if first_ else pw_
+                ring_k[sl] = k_
+                ring_mp[sl] = m_ if first_ else mu_
+                ring_mq[sl] = mu_ if first_ else m_
+                ring_ok[sl] = n_m_ > _U0  # an empty class: only through rounding
+                _prefetch(cur, pw_, 0)
+                _prefetch(cur, pw_, dim - 1)
+                _prefetch(cur, pu_, 0)
+                _prefetch(cur, pu_, dim - 1)
             slot = 0
             while t + inv <= t_end:
                 t += inv
                 ncand += 1
-                wa = ring_a[slot]
-                wb = ring_b[slot]
-                ra, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                rb, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                ring_a[slot] = ra
-                ring_b[slot] = rb
-                slot = (slot + 1) & (LOOKAHEAD - 1)
-                if prefetch:
-                    # the new candidate's rows, as the tables are now
-                    x_ = float(ra >> _U32) * _TO_UNIT32 * rate
-                    k_ = _U0
-                    for kk in range(1, npair):
-                        k_ += np.uint64(x_ >= tcum[np.uint64(kk)])
-                    i_ = np.uint64(pi[k_])
-                    j_ = np.uint64(pj[k_])
-                    x_ = (x_ - tcum[k_]) * ipk[k_]
-                    same_ = i_ == j_
-                    bij_ = ncount[j_] * bsum[i_]
-                    first_ = same_ | (x_ < bij_)
-                    ws_ = i_ if first_ else j_
-                    us_ = j_ if first_ else i_
-                    y_ = (x_ if first_ else x_ - bij_) * (inv_n1[i_] if same_ else inv_n[us_])
-                    m_ = _U0
-                    for mm in range(nk - 1):
-                        m_ += np.uint64(y_ >= cls_cum[ws_, np.uint64(mm)])
-                    lo_ = np.uint64(cls_start[ws_, m_])
-                    n_m_ = np.uint64(cls_start[ws_, m_ + _U1]) - lo_
-                    sm_ = np.uint64(same_)
-                    pw_ = lo_ + (((rb >> _U32) * n_m_) >> _U32)
-                    u0_ = np.uint64(start[us_])
-                    pu_ = u0_ + (((rb & _M32) * (np.uint64(start[us_ + _U1]) - u0_ - sm_)) >> _U32)
-                    pu_ += sm_ & np.uint64(pu_ >= pw_)
-                    _prefetch(cur, pw_, 0)
-                    _prefetch(cur, pw_, dim - 1)
-                    _prefetch(cur, pu_, 0)
-                    _prefetch(cur, pu_, dim - 1)
-                # this candidate, chosen with the current tables
+                wa, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
                 x = float(wa >> _U32) * _TO_UNIT32 * rate
-                k = _U0
-                for kk in range(1, npair):
-                    k += np.uint64(x >= tcum[np.uint64(kk)])
-                i = np.uint64(pi[k])
-                j = np.uint64(pj[k])
-                x = (x - tcum[k]) * ipk[k]
-                same = i == j
-                bij = ncount[j] * bsum[i]
-                first = same | (x < bij)
-                ws = i if first else j
-                us = j if first else i
-                y = (x if first else x - bij) * (inv_n1[i] if same else inv_n[us])
-                m = _U0
-                for mm in range(nk - 1):
-                    m += np.uint64(y >= cls_cum[ws, np.uint64(mm)])
-                lo = np.uint64(cls_start[ws, m])
-                n_m = np.uint64(cls_start[ws, m + _U1]) - lo
-                sm = np.uint64(same)
-                pw = lo + (((wb >> _U32) * n_m) >> _U32)
-                u0 = np.uint64(start[us])
-                pu = u0 + (((wb & _M32) * (np.uint64(start[us + _U1]) - u0 - sm)) >> _U32)
-                pu += sm & np.uint64(pu >= pw)
-                if n_m == _U0:
-                    continue  # only reachable through rounding at the top end
-                # the class the uniform particle sits in (by its row: after a
-                # collision a slower particle may stay in a faster class)
-                mu = _U0
-                for mm in range(1, nk):
-                    mu += np.uint64(pu >= np.uint64(cls_start[us, np.uint64(mm)]))
-                p = pw if first else pu
-                q = pu if first else pw
-                mp = m if first else mu
-                mq = mu if first else m
+                if x < rate0:
+                    # main stream (probability rate0 / rate): the ring's next
+                    p = ring_p[slot]
+                    q = ring_q[slot]
+                    k = ring_k[slot]
+                    mp = ring_mp[slot]
+                    mq = ring_mq[slot]
+                    ok = ring_ok[slot]
+                    slot = (slot + 1) & (2 * HALF - 1)
+                    if slot & (HALF - 1) == 0:
+                        # a half of the ring used up: refilled in one go (no
+                        # branch to mispredict, the rows prefetched a half ahead)
+                        base = (slot + HALF) & (2 * HALF - 1)
+                        for sl in range(base, base + HALF):
+                            # a main-stream candidate from the step's fixed tables: pair
+                            # type, side and class from wc, the two rows from wb
+                            wb, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                            wc, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                            x_ = float(wc >> _U32) * _TO_UNIT32 * rate0
+                            k_ = _U0
+                            for kk in range(1, npair):
+                                k_ += np.uint64(x_ >= tcum[np.uint64(kk)])
+                            i_ = np.uint64(pi[k_])
+                            j_ = np.uint64(pj[k_])
+                            x_ = (x_ - tcum[k_]) * ipk[k_]
+                            same_ = i_ == j_
+                            bij_ = ncount[j_] * bsum[i_]
+                            first_ = same_ | (x_ < bij_)
+                            ws_ = i_ if first_ else j_
+                            us_ = j_ if first_ else i_
+                            y_ = (x_ if first_ else x_ - bij_) * (inv_n1[i_] if same_ else inv_n[us_])
+                            m_ = _U0
+                            for mm in range(nk - 1):
+                                m_ += np.uint64(y_ >= cls_cum[ws_, np.uint64(mm)])
+                            lo_ = np.uint64(cls_start[ws_, m_])
+                            n_m_ = np.uint64(cls_start[ws_, m_ + _U1]) - lo_
+                            sm_ = np.uint64(same_)
+                            pw_ = lo_ + (((wb >> _U32) * n_m_) >> _U32)
+                            u0_ = np.uint64(start[us_])
+                            pu_ = u0_ + (((wb & _M32) * (np.uint64(start[us_ + _U1]) - u0_ - sm_)) >> _U32)
+                            pu_ += sm_ & np.uint64(pu_ >= pw_)
+                            mu_ = _U0
+                            for mm in range(1, nk):
+                                mu_ += np.uint64(pu_ >= np.uint64(cls_start[us_, np.uint64(mm)]))
+                            ring_p[sl] = pw_ if first_ else pu_
+                            ring_q[sl] = pu_ if first_ else pw_
+                            ring_k[sl] = k_
+                            ring_mp[sl] = m_ if first_ else mu_
+                            ring_mq[sl] = mu_ if first_ else m_
+                            ring_ok[sl] = n_m_ > _U0  # an empty class: only through rounding
+                            _prefetch(cur, pw_, 0)
+                            _prefetch(cur, pw_, dim - 1)
+                            _prefetch(cur, pu_, 0)
+                            _prefetch(cur, pu_, dim - 1)
+                    if not ok:
+                        continue
+                    i = np.uint64(pi[k])
+                    j = np.uint64(pj[k])
+                else:
+                    # overflow stream: a hot particle chosen by its excess bound
+                    x -= rate0
+                    k = _U0
+                    for kk in range(1, npair):
+                        k += np.uint64(x >= tcum1[np.uint64(kk)])
+                    i = np.uint64(pi[k])
+                    j = np.uint64(pj[k])
+                    x = (x - tcum1[k]) * ipk[k]
+                    same = i == j
+                    bij = ncount[j] * xs[i]
+                    first = same | (x < bij)
+                    ws = i if first else j
+                    us = j if first else i
+                    y = (x if first else x - bij) * (inv_n1[i] if same else inv_n[us])
+                    m = _U0
+                    for mm in range(nk - 1):
+                        m += np.uint64(y >= hot_cum[ws, np.uint64(mm)])
+                    n_h = np.uint64(hot_n[ws, m])
+                    if n_h == _U0:
+                        continue  # only through rounding
+                    wo, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                    pw = np.uint64(hot_list[np.uint64(cls_start[ws, m]) + (((wo >> _U32) * n_h) >> _U32)])
+                    sm = np.uint64(same)
+                    u0 = np.uint64(start[us])
+                    pu = u0 + (((wo & _M32) * (np.uint64(start[us + _U1]) - u0 - sm)) >> _U32)
+                    pu += sm & np.uint64(pu >= pw)
+                    mu = _U0
+                    for mm in range(1, nk):
+                        mu += np.uint64(pu >= np.uint64(cls_start[us, np.uint64(mm)]))
+                    p = pw if first else pu
+                    q = pu if first else pw
+                    mp = m if first else mu
+                    mq = mu if first else m
                 g2 = 0.0
                 for c in range(dim):
                     g[c] = cur[p, c] - cur[q, c]
                     g2 += g[c] * g[c]
-                y = float(wa & _M32) * _TO_UNIT32 * (cls_b[i, mp] + cls_b[j, mq])
+                bp = hot_b[i, mp] if hot[p] else cls_b[i, mp]
+                bq = hot_b[j, mq] if hot[q] else cls_b[j, mq]
+                y = float(wa & _M32) * _TO_UNIT32 * (bp + bq)
                 if y * y >= g2:
                     continue
                 # accepted
@@ -709,14 +757,13 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
                         cur[q, c] = x2
                         wq += x2 * x2
                 counts[i, j] += 1
-                # keep every particle in the class of its speed, bounds exact
-                # (written out: calls with array arguments cost reference counting)
+                # a particle faster than its bound becomes hot (or raises its
+                # hot group's bound); the overflow stream's rates follow
                 any_change = False
                 for side in range(2):
                     if side == 0:
                         sp = i
                         pos = p
-                        other = q
                         w = wp
                         kf = mp
                     else:
@@ -724,59 +771,34 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
                             break
                         sp = j
                         pos = q
-                        other = p
                         w = wq
                         kf = mq
-                    # up only: a particle that slowed down stays in its class,
-                    # whose bound still holds (rebuilt at the next sweep).  A
-                    # class's bound never exceeds its upper edge, so a particle
-                    # within its class's bound neither moves nor raises it
-                    if w > cls_b[sp, kf] * cls_b[sp, kf]:
-                        kt = kf
-                        for mm in range(nk - 1):
-                            kt += np.uint64((w > edge2[sp, np.uint64(mm)]) & (np.uint64(mm) >= kf))
-                        kk = kf
-                        while kk < kt:
-                            # the particle swaps with the last row of its class,
-                            # whose end then moves down by one: it is the next
-                            # class's first row
-                            last = np.uint64(cls_start[sp, kk + _U1]) - _U1
-                            if last != pos:
-                                for c in range(dim):
-                                    tmp = cur[pos, c]
-                                    cur[pos, c] = cur[last, c]
-                                    cur[last, c] = tmp
-                                if other == last:
-                                    other = pos
-                                pos = last
-                            cls_start[sp, kk + _U1] -= 1
-                            kk += _U1
-                        if w > cls_b[sp, kt] * cls_b[sp, kt]:
-                            cls_b[sp, kt] = math.sqrt(w)
-                        any_change = True
+                    hp = hot[pos] != 0
+                    cb = hot_b[sp, kf] if hp else cls_b[sp, kf]
+                    if w > cb * cb:
+                        if not hp:
+                            hot[pos] = 1
+                            hot_list[np.uint64(cls_start[sp, kf]) + np.uint64(hot_n[sp, kf])] = pos
+                            hot_n[sp, kf] += 1
+                        if w > hot_b[sp, kf] * hot_b[sp, kf]:
+                            hot_b[sp, kf] = math.sqrt(w)
                         tot = 0.0
                         for mm in range(nk):
                             um = np.uint64(mm)
-                            tot += (cls_start[sp, um + _U1] - cls_start[sp, um]) * cls_b[sp, um]
-                            cls_cum[sp, um] = tot
-                        bsum[sp] = tot
-                    if side == 0:
-                        p = pos
-                        q = other
-                    else:
-                        q = pos
-                        p = other
+                            tot += hot_n[sp, um] * (hot_b[sp, um] - cls_b[sp, um])
+                            hot_cum[sp, um] = tot
+                        xs[sp] = tot
+                        any_change = True
                 if any_change:
-                    rate = 0.0
-                    for kk in range(npair):
-                        ti = pi[kk]
-                        tj = pj[kk]
-                        if ti == tj:
-                            rate += pk[kk] * (ncount[ti] - 1.0) * bsum[ti]
-                        else:
-                            rate += pk[kk] * (ncount[tj] * bsum[ti] + ncount[ti] * bsum[tj])
-                        tcum[kk + 1] = rate
+                    rate1 = _type_rates(pi, pj, pk, ncount, xs, tcum1)
+                    rate = rate0 + rate1
                     inv = 1.0 / rate
+            # the hot marks are of this step's rows: cleared before the sweep sorts
+            for sp in range(ns):
+                for mm in range(nk):
+                    base = np.uint64(cls_start[sp, mm])
+                    for hh in range(hot_n[sp, mm]):
+                        hot[np.uint64(hot_list[base + np.uint64(hh)])] = 0
         # ---- sweep at t_end
         lns = 0.0
         scale = 1.0
