@@ -315,28 +315,19 @@ def sample_normal_direction(g, n, rng, zx, zr):
 
 # --------------------------------------------------------- the run loop
 @njit(cache=True)
-def _class_weights(s, cls_start, cls_b, cls_cum, bsum):
-    """Cumulative class weights n_m b_m of species s and their total B_s."""
-    tot = 0.0
-    for m in range(cls_b.shape[1]):
-        tot += (cls_start[s, m + 1] - cls_start[s, m]) * cls_b[s, m]
-        cls_cum[s, m] = tot
-    bsum[s] = tot
-
-
-@njit(cache=True)
-def _type_rates(pi, pj, pk, ncount, bsum, tcum):
-    """Cumulative majorant rates of the pair types, R_k = pk W_k with
-    W_k = N_j B_i + N_i B_j (i != j) or (N_i - 1) B_i, in tcum[1:] (tcum[0] = 0);
-    returns the total."""
+def _type_rates(pi, pj, pk, ncount, weight, tcum):
+    """Cumulative rates of the pair types, R_k = pk W_k with
+    W_k = N_j B_i + N_i B_j (i != j) or (N_i - 1) B_i, B_s = weight[s] the
+    species' summed bound weights (the overflow stream: its hot excesses), in
+    tcum[1:] (tcum[0] = 0); returns the total."""
     tot = 0.0
     for k in range(pi.shape[0]):
         i = pi[k]
         j = pj[k]
         if i == j:
-            w = (ncount[i] - 1.0) * bsum[i]
+            w = (ncount[i] - 1.0) * weight[i]
         else:
-            w = ncount[j] * bsum[i] + ncount[i] * bsum[j]
+            w = ncount[j] * weight[i] + ncount[i] * weight[j]
         tot += pk[k] * w
         tcum[k + 1] = tot
     return tot
@@ -373,8 +364,8 @@ def _classify(src, start, mass, com, scale, tref, cedges, edge2, cls_n, cls_of, 
 
 
 @njit(cache=True)
-def _scatter(src, dst, start, com, scale, cls_n, cls_of, cls_start, cls_b, cls_cum, bsum,
-             cfill, e2, e4, vmax2, dtag):
+def _scatter(src, dst, start, com, scale, cls_n, cls_of, cls_start, cls_b, cfill, e2, e4,
+             vmax2, dtag):
     """Write x = (src - com) * scale to ``dst`` sorted by class within each species
     (stable counting sort on cls_of), with the class starts, the exact class
     bounds (max |x| of the members) and the moments sum |x|^2, sum |x|^4, max |x|^2."""
@@ -411,11 +402,10 @@ def _scatter(src, dst, start, com, scale, cls_n, cls_of, cls_start, cls_b, cls_c
         vmax2[s] = mx
         for m in range(nk):
             cls_b[s, m] = math.sqrt(cls_b[s, m])
-        _class_weights(s, cls_start, cls_b, cls_cum, bsum)
 
 
 @njit(cache=True)
-def _layout_bounds(v, start, layout, cls_start, cls_b, cls_cum, bsum, dtag):
+def _layout_bounds(v, start, layout, cls_start, cls_b, dtag):
     """Class starts from a saved ``layout`` and their exact bounds from the rows."""
     dim = len(dtag)
     nk = cls_b.shape[1]
@@ -431,7 +421,6 @@ def _layout_bounds(v, start, layout, cls_start, cls_b, cls_cum, bsum, dtag):
                 if w > b:
                     b = w
             cls_b[s, m] = math.sqrt(b)
-        _class_weights(s, cls_start, cls_b, cls_cum, bsum)
 
 
 @njit(cache=True)
@@ -472,13 +461,10 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
     hwidth = fpar[4]
     nbins = hist.shape[1]
     nk = cedges.shape[0] + 1
-    tcum = np.zeros(npair + 1)  # tcum[0] = 0: no branch for the first type
     ipk = 1.0 / pk
     edge2 = np.empty((ns, max(nk - 1, 1)))
     cls_b = np.empty((ns, nk))
-    cls_cum = np.empty((ns, nk))
     cls_start = np.empty((ns, nk + 1), dtype=np.int64)
-    bsum = np.empty(ns)
     cls_n = np.empty((ns, nk), dtype=np.int64)
     cfill = np.empty(nk, dtype=np.int64)
     cls_of = np.empty(v.shape[0], dtype=np.int8)
@@ -495,6 +481,17 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
     ncount = np.empty(ns)
     inv_n = np.empty(ns)
     inv_n1 = np.empty(ns)
+    n_max = 2 * npair * nk
+    ent_cum = np.zeros(n_max + 1)
+    ent_lo = np.empty(n_max, dtype=np.uint64)
+    ent_n = np.empty(n_max, dtype=np.uint64)
+    ent_u0 = np.empty(n_max, dtype=np.uint64)
+    ent_nu = np.empty(n_max, dtype=np.uint64)
+    ent_same = np.empty(n_max, dtype=np.uint64)
+    ent_k = np.empty(n_max, dtype=np.uint64)
+    ent_m = np.empty(n_max, dtype=np.uint64)
+    ent_first = np.empty(n_max, dtype=np.uint64)
+    ent_ub = np.empty((n_max, max(nk - 1, 1)), dtype=np.uint64)
     ring_p = np.empty(2 * HALF, dtype=np.uint64)
     ring_q = np.empty(2 * HALF, dtype=np.uint64)
     ring_k = np.empty(2 * HALF, dtype=np.uint64)
@@ -523,15 +520,15 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
         # the classes of the saved order, as the last sweep left them
         for s in range(ns):
             _class_edges(s, mass, tref, cedges, edge2)
-        _layout_bounds(v, start, layout, cls_start, cls_b, cls_cum, bsum, dtag)
+        _layout_bounds(v, start, layout, cls_start, cls_b, dtag)
         cur = v
         alt = scratch
         in_scratch = False
     else:
         # a fresh state: sort into classes first
         _classify(v, start, mass, com, 1.0, tref, cedges, edge2, cls_n, cls_of, dtag)
-        _scatter(v, scratch, start, com, 1.0, cls_n, cls_of, cls_start, cls_b, cls_cum, bsum,
-                 cfill, e2, e4, vm2, dtag)
+        _scatter(v, scratch, start, com, 1.0, cls_n, cls_of, cls_start, cls_b, cfill, e2, e4,
+                 vm2, dtag)
         cur = scratch
         alt = v
         in_scratch = True
@@ -559,7 +556,33 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
         # streams give every pair the majorant b_p + b_q; exact thinning).
         # The main stream's candidates are thus independent of the state: drawn
         # in batches ahead, their pairs chosen once and their rows prefetched.
-        rate0 = _type_rates(pi, pj, pk, ncount, bsum, tcum)
+        # the main stream's table: one entry per (pair type, side, class), with
+        # weight pk N_u n_m b_m (N_u: the uniform side's candidates)
+        rate0 = 0.0
+        n_entry = 0
+        for kk in range(npair):
+            ti = pi[kk]
+            tj = pj[kk]
+            for side in range(1 if ti == tj else 2):
+                wsp = ti if side == 0 else tj
+                usp = tj if side == 0 else ti
+                nsm = 1 if ti == tj else 0
+                nu_ = start[usp + 1] - start[usp] - nsm
+                for mm in range(nk):
+                    n_m = cls_start[wsp, mm + 1] - cls_start[wsp, mm]
+                    rate0 += pk[kk] * nu_ * (n_m * cls_b[wsp, mm])
+                    ent_cum[n_entry + 1] = rate0
+                    ent_lo[n_entry] = cls_start[wsp, mm]
+                    ent_n[n_entry] = n_m
+                    ent_u0[n_entry] = start[usp]
+                    ent_nu[n_entry] = nu_
+                    ent_same[n_entry] = nsm
+                    ent_k[n_entry] = kk
+                    ent_m[n_entry] = mm
+                    ent_first[n_entry] = 1 if side == 0 else 0
+                    for m2 in range(nk - 1):
+                        ent_ub[n_entry, m2] = cls_start[usp, m2 + 1]
+                    n_entry += 1
         for sp in range(ns):
             xs[sp] = 0.0
             for mm in range(nk):
@@ -573,41 +596,27 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
         if rate > 0.0:
             inv = 1.0 / rate
             for sl in range(2 * HALF):
-                # a main-stream candidate from the step's fixed tables: pair
-                # type, side and class from wc, the two rows from wb
+                # a main-stream candidate from the step's fixed tables: the
+                # entry (pair type, side, class) from wc, the two rows from wb
                 wb, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
                 wc, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
                 x_ = float(wc >> _U32) * _TO_UNIT32 * rate0
-                k_ = _U0
-                for kk in range(1, npair):
-                    k_ += np.uint64(x_ >= tcum[np.uint64(kk)])
-                i_ = np.uint64(pi[k_])
-                j_ = np.uint64(pj[k_])
-                x_ = (x_ - tcum[k_]) * ipk[k_]
-                same_ = i_ == j_
-                bij_ = ncount[j_] * bsum[i_]
-                first_ = same_ | (x_ < bij_)
-                ws_ = i_ if first_ else j_
-                us_ = j_ if first_ else i_
-                y_ = (x_ if first_ else x_ - bij_) * (inv_n1[i_] if same_ else inv_n[us_])
-                m_ = _U0
-                for mm in range(nk - 1):
-                    m_ += np.uint64(y_ >= cls_cum[ws_, np.uint64(mm)])
-                lo_ = np.uint64(cls_start[ws_, m_])
-                n_m_ = np.uint64(cls_start[ws_, m_ + _U1]) - lo_
-                sm_ = np.uint64(same_)
-                pw_ = lo_ + (((wb >> _U32) * n_m_) >> _U32)
-                u0_ = np.uint64(start[us_])
-                pu_ = u0_ + (((wb & _M32) * (np.uint64(start[us_ + _U1]) - u0_ - sm_)) >> _U32)
-                pu_ += sm_ & np.uint64(pu_ >= pw_)
+                e_ = _U0
+                for ee in range(1, n_entry):
+                    e_ += np.uint64(x_ >= ent_cum[np.uint64(ee)])
+                n_m_ = ent_n[e_]
+                pw_ = ent_lo[e_] + (((wb >> _U32) * n_m_) >> _U32)
+                pu_ = ent_u0[e_] + (((wb & _M32) * ent_nu[e_]) >> _U32)
+                pu_ += ent_same[e_] & np.uint64(pu_ >= pw_)
                 mu_ = _U0
-                for mm in range(1, nk):
-                    mu_ += np.uint64(pu_ >= np.uint64(cls_start[us_, np.uint64(mm)]))
+                for mm in range(nk - 1):
+                    mu_ += np.uint64(pu_ >= ent_ub[e_, np.uint64(mm)])
+                first_ = ent_first[e_] != _U0
                 ring_p[sl] = pw_ if first_ else pu_
                 ring_q[sl] = pu_ if first_ else pw_
-                ring_k[sl] = k_
-                ring_mp[sl] = m_ if first_ else mu_
-                ring_mq[sl] = mu_ if first_ else m_
+                ring_k[sl] = ent_k[e_]
+                ring_mp[sl] = ent_m[e_] if first_ else mu_
+                ring_mq[sl] = mu_ if first_ else ent_m[e_]
                 ring_ok[sl] = n_m_ > _U0  # an empty class: only through rounding
                 _prefetch(cur, pw_, 0)
                 _prefetch(cur, pw_, dim - 1)
@@ -633,41 +642,27 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
                         # branch to mispredict, the rows prefetched a half ahead)
                         base = (slot + HALF) & (2 * HALF - 1)
                         for sl in range(base, base + HALF):
-                            # a main-stream candidate from the step's fixed tables: pair
-                            # type, side and class from wc, the two rows from wb
+                            # a main-stream candidate from the step's fixed tables: the
+                            # entry (pair type, side, class) from wc, the two rows from wb
                             wb, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
                             wc, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
                             x_ = float(wc >> _U32) * _TO_UNIT32 * rate0
-                            k_ = _U0
-                            for kk in range(1, npair):
-                                k_ += np.uint64(x_ >= tcum[np.uint64(kk)])
-                            i_ = np.uint64(pi[k_])
-                            j_ = np.uint64(pj[k_])
-                            x_ = (x_ - tcum[k_]) * ipk[k_]
-                            same_ = i_ == j_
-                            bij_ = ncount[j_] * bsum[i_]
-                            first_ = same_ | (x_ < bij_)
-                            ws_ = i_ if first_ else j_
-                            us_ = j_ if first_ else i_
-                            y_ = (x_ if first_ else x_ - bij_) * (inv_n1[i_] if same_ else inv_n[us_])
-                            m_ = _U0
-                            for mm in range(nk - 1):
-                                m_ += np.uint64(y_ >= cls_cum[ws_, np.uint64(mm)])
-                            lo_ = np.uint64(cls_start[ws_, m_])
-                            n_m_ = np.uint64(cls_start[ws_, m_ + _U1]) - lo_
-                            sm_ = np.uint64(same_)
-                            pw_ = lo_ + (((wb >> _U32) * n_m_) >> _U32)
-                            u0_ = np.uint64(start[us_])
-                            pu_ = u0_ + (((wb & _M32) * (np.uint64(start[us_ + _U1]) - u0_ - sm_)) >> _U32)
-                            pu_ += sm_ & np.uint64(pu_ >= pw_)
+                            e_ = _U0
+                            for ee in range(1, n_entry):
+                                e_ += np.uint64(x_ >= ent_cum[np.uint64(ee)])
+                            n_m_ = ent_n[e_]
+                            pw_ = ent_lo[e_] + (((wb >> _U32) * n_m_) >> _U32)
+                            pu_ = ent_u0[e_] + (((wb & _M32) * ent_nu[e_]) >> _U32)
+                            pu_ += ent_same[e_] & np.uint64(pu_ >= pw_)
                             mu_ = _U0
-                            for mm in range(1, nk):
-                                mu_ += np.uint64(pu_ >= np.uint64(cls_start[us_, np.uint64(mm)]))
+                            for mm in range(nk - 1):
+                                mu_ += np.uint64(pu_ >= ent_ub[e_, np.uint64(mm)])
+                            first_ = ent_first[e_] != _U0
                             ring_p[sl] = pw_ if first_ else pu_
                             ring_q[sl] = pu_ if first_ else pw_
-                            ring_k[sl] = k_
-                            ring_mp[sl] = m_ if first_ else mu_
-                            ring_mq[sl] = mu_ if first_ else m_
+                            ring_k[sl] = ent_k[e_]
+                            ring_mp[sl] = ent_m[e_] if first_ else mu_
+                            ring_mq[sl] = mu_ if first_ else ent_m[e_]
                             ring_ok[sl] = n_m_ > _U0  # an empty class: only through rounding
                             _prefetch(cur, pw_, 0)
                             _prefetch(cur, pw_, dim - 1)
@@ -913,8 +908,8 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
                     cur[p, c] = sd * z
         if mode != 1:
             _classify(cur, start, mass, com, scale, tref, cedges, edge2, cls_n, cls_of, dtag)
-        _scatter(cur, alt, start, com, scale, cls_n, cls_of, cls_start, cls_b, cls_cum, bsum,
-                 cfill, e2, e4, vmax2, dtag)
+        _scatter(cur, alt, start, com, scale, cls_n, cls_of, cls_start, cls_b, cfill, e2, e4,
+                 vmax2, dtag)
         tmp_arr = cur
         cur = alt
         alt = tmp_arr
