@@ -595,35 +595,40 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
         rate = rate0
         if rate > 0.0:
             inv = 1.0 / rate
-            for sl in range(2 * HALF):
-                # a main-stream candidate from the step's fixed tables: the
-                # entry (pair type, side, class) from wc, the two rows from wb
-                wb, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                wc, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                x_ = float(wc >> _U32) * _TO_UNIT32 * rate0
-                e_ = _U0
-                for ee in range(1, n_entry):
-                    e_ += np.uint64(x_ >= ent_cum[np.uint64(ee)])
-                n_m_ = ent_n[e_]
-                pw_ = ent_lo[e_] + (((wb >> _U32) * n_m_) >> _U32)
-                pu_ = ent_u0[e_] + (((wb & _M32) * ent_nu[e_]) >> _U32)
-                pu_ += ent_same[e_] & np.uint64(pu_ >= pw_)
-                mu_ = _U0
-                for mm in range(nk - 1):
-                    mu_ += np.uint64(pu_ >= ent_ub[e_, np.uint64(mm)])
-                first_ = ent_first[e_] != _U0
-                ring_p[sl] = pw_ if first_ else pu_
-                ring_q[sl] = pu_ if first_ else pw_
-                ring_k[sl] = ent_k[e_]
-                ring_mp[sl] = ent_m[e_] if first_ else mu_
-                ring_mq[sl] = mu_ if first_ else ent_m[e_]
-                ring_ok[sl] = n_m_ > _U0  # an empty class: only through rounding
-                _prefetch(cur, pw_, 0)
-                _prefetch(cur, pw_, dim - 1)
-                _prefetch(cur, pu_, 0)
-                _prefetch(cur, pu_, dim - 1)
             slot = 0
-            while t + inv <= t_end:
+            fill_from = 0
+            fill_n = 2 * HALF
+            while True:
+                for sl in range(fill_from, fill_from + fill_n):
+                    # a main-stream candidate from the step's fixed tables: the
+                    # entry (pair type, side, class) from wc, the two rows from wb
+                    wb, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                    wc, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                    x_ = float(wc >> _U32) * _TO_UNIT32 * rate0
+                    e_ = _U0
+                    for ee in range(1, n_entry):
+                        e_ += np.uint64(x_ >= ent_cum[np.uint64(ee)])
+                    n_m_ = ent_n[e_]
+                    pw_ = ent_lo[e_] + (((wb >> _U32) * n_m_) >> _U32)
+                    pu_ = ent_u0[e_] + (((wb & _M32) * ent_nu[e_]) >> _U32)
+                    pu_ += ent_same[e_] & np.uint64(pu_ >= pw_)
+                    mu_ = _U0
+                    for mm in range(nk - 1):
+                        mu_ += np.uint64(pu_ >= ent_ub[e_, np.uint64(mm)])
+                    first_ = ent_first[e_] != _U0
+                    ring_p[sl] = pw_ if first_ else pu_
+                    ring_q[sl] = pu_ if first_ else pw_
+                    ring_k[sl] = ent_k[e_]
+                    ring_mp[sl] = ent_m[e_] if first_ else mu_
+                    ring_mq[sl] = mu_ if first_ else ent_m[e_]
+                    ring_ok[sl] = n_m_ > _U0  # an empty class: only through rounding
+                    _prefetch(cur, pw_, 0)
+                    _prefetch(cur, pw_, dim - 1)
+                    _prefetch(cur, pu_, 0)
+                    _prefetch(cur, pu_, dim - 1)
+                fill_n = 0
+                if t + inv > t_end:
+                    break
                 t += inv
                 ncand += 1
                 wa, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
@@ -638,36 +643,11 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
                     ok = ring_ok[slot]
                     slot = (slot + 1) & (2 * HALF - 1)
                     if slot & (HALF - 1) == 0:
-                        # a half of the ring used up: refilled in one go (no
-                        # branch to mispredict, the rows prefetched a half ahead)
-                        base = (slot + HALF) & (2 * HALF - 1)
-                        for sl in range(base, base + HALF):
-                            # a main-stream candidate from the step's fixed tables: the
-                            # entry (pair type, side, class) from wc, the two rows from wb
-                            wb, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                            wc, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                            x_ = float(wc >> _U32) * _TO_UNIT32 * rate0
-                            e_ = _U0
-                            for ee in range(1, n_entry):
-                                e_ += np.uint64(x_ >= ent_cum[np.uint64(ee)])
-                            n_m_ = ent_n[e_]
-                            pw_ = ent_lo[e_] + (((wb >> _U32) * n_m_) >> _U32)
-                            pu_ = ent_u0[e_] + (((wb & _M32) * ent_nu[e_]) >> _U32)
-                            pu_ += ent_same[e_] & np.uint64(pu_ >= pw_)
-                            mu_ = _U0
-                            for mm in range(nk - 1):
-                                mu_ += np.uint64(pu_ >= ent_ub[e_, np.uint64(mm)])
-                            first_ = ent_first[e_] != _U0
-                            ring_p[sl] = pw_ if first_ else pu_
-                            ring_q[sl] = pu_ if first_ else pw_
-                            ring_k[sl] = ent_k[e_]
-                            ring_mp[sl] = ent_m[e_] if first_ else mu_
-                            ring_mq[sl] = mu_ if first_ else ent_m[e_]
-                            ring_ok[sl] = n_m_ > _U0  # an empty class: only through rounding
-                            _prefetch(cur, pw_, 0)
-                            _prefetch(cur, pw_, dim - 1)
-                            _prefetch(cur, pu_, 0)
-                            _prefetch(cur, pu_, dim - 1)
+                        # a half of the ring used up: refilled before the next
+                        # candidate, in one go (no branch to mispredict; the rows
+                        # are prefetched half a ring ahead)
+                        fill_from = (slot + HALF) & (2 * HALF - 1)
+                        fill_n = HALF
                     if not ok:
                         continue
                     i = np.uint64(pi[k])
