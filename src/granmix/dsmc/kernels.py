@@ -341,6 +341,16 @@ def _class_edges(s, mass, tref, cedges, edge2):
         edge2[s, m] = cedges[m] * cedges[m] * v02
 
 
+@njit(cache=True, inline="always")
+def _speed_class(w, edge2, s, nk):
+    """The speed class of squared speed w in species s: how many of its nk - 1
+    squared class edges lie below w."""
+    m = 0
+    for mm in range(nk - 1):
+        m += w > edge2[s, mm]
+    return m
+
+
 @njit(cache=True)
 def _classify(src, start, mass, com, scale, tref, cedges, edge2, cls_n, cls_of, dtag):
     """Speed class of every row of x = (src - com) * scale (edges cedges * v0,
@@ -356,9 +366,7 @@ def _classify(src, start, mass, com, scale, tref, cedges, edge2, cls_n, cls_of, 
             for c in range(dim):
                 x = (src[p, c] - com[c]) * scale
                 w += x * x
-            m = 0
-            for mm in range(nk - 1):
-                m += w > edge2[s, mm]
+            m = _speed_class(w, edge2, s, nk)
             cls_n[s, m] += 1
             cls_of[p] = m
 
@@ -846,9 +854,7 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
                             mom[c] += mass[s] * x
                     a2 += w
                     a4 += w * w
-                    m = 0
-                    for mm in range(nk - 1):
-                        m += wk > edge2[s, mm]
+                    m = _speed_class(wk, edge2, s, nk)
                     cls_n[s, m] += 1
                     cls_of[p] = m
                 e2b[s] = a2
