@@ -31,6 +31,8 @@ MODE_NONE, MODE_WHITE_NOISE, MODE_FREE_COOLING, MODE_BATH = 0, 1, 2, 3
 KICK_THREE_POINT, KICK_GAUSSIAN = 0, 1
 
 _U0 = np.uint64(0)
+_U16 = np.uint64(16)
+_M16 = np.uint64(0xFFFF)
 _U1 = np.uint64(1)
 _U7 = np.uint64(7)
 _U9 = np.uint64(9)
@@ -499,13 +501,13 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
     ent_k = np.empty(n_max, dtype=np.uint64)
     ent_m = np.empty(n_max, dtype=np.uint64)
     ent_first = np.empty(n_max, dtype=np.uint64)
+    ent_bw = np.empty(n_max)
+    ent_us = np.empty(n_max, dtype=np.uint64)
     ent_ub = np.empty((n_max, max(nk - 1, 1)), dtype=np.uint64)
     ring_p = np.empty(2 * HALF, dtype=np.uint64)
     ring_q = np.empty(2 * HALF, dtype=np.uint64)
-    ring_k = np.empty(2 * HALF, dtype=np.uint64)
-    ring_mp = np.empty(2 * HALF, dtype=np.uint64)
-    ring_mq = np.empty(2 * HALF, dtype=np.uint64)
-    ring_ok = np.empty(2 * HALF, dtype=np.bool_)
+    ring_b = np.empty(2 * HALF)
+    ring_kmm = np.empty(2 * HALF, dtype=np.uint64)
     hot = np.zeros(v.shape[0], dtype=np.uint8)
     hot_list = np.empty(v.shape[0], dtype=np.uint32)
     hot_n = np.zeros((ns, nk), dtype=np.int64)
@@ -588,6 +590,8 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
                     ent_k[n_entry] = kk
                     ent_m[n_entry] = mm
                     ent_first[n_entry] = 1 if side == 0 else 0
+                    ent_bw[n_entry] = cls_b[wsp, mm]
+                    ent_us[n_entry] = usp
                     for m2 in range(nk - 1):
                         ent_ub[n_entry, m2] = cls_start[usp, m2 + 1]
                     n_entry += 1
@@ -625,11 +629,12 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
                         mu_ += np.uint64(pu_ >= ent_ub[e_, np.uint64(mm)])
                     first_ = ent_first[e_] != _U0
                     ring_p[sl] = pw_ if first_ else pu_
-                    ring_q[sl] = pu_ if first_ else pw_
-                    ring_k[sl] = ent_k[e_]
-                    ring_mp[sl] = ent_m[e_] if first_ else mu_
-                    ring_mq[sl] = mu_ if first_ else ent_m[e_]
-                    ring_ok[sl] = n_m_ > _U0  # an empty class: only through rounding
+                    # an empty class (only through rounding): q = p, so g = 0 rejects
+                    ring_q[sl] = (pu_ if first_ else pw_) if n_m_ > _U0 else ring_p[sl]
+                    # the pair's bound from the fixed tables; type and classes packed
+                    ring_b[sl] = ent_bw[e_] + cls_b[ent_us[e_], mu_]
+                    ring_kmm[sl] = (ent_k[e_] << _U32) | ((ent_m[e_] if first_ else mu_) << _U16) \
+                        | (mu_ if first_ else ent_m[e_])
                     _prefetch(cur, pw_, 0)
                     _prefetch(cur, pw_, dim - 1)
                     _prefetch(cur, pu_, 0)
@@ -645,10 +650,8 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
                     # main stream (probability rate0 / rate): the ring's next
                     p = ring_p[slot]
                     q = ring_q[slot]
-                    k = ring_k[slot]
-                    mp = ring_mp[slot]
-                    mq = ring_mq[slot]
-                    ok = ring_ok[slot]
+                    bnd = ring_b[slot]
+                    kmm = ring_kmm[slot]
                     slot = (slot + 1) & (2 * HALF - 1)
                     if slot & (HALF - 1) == 0:
                         # a half of the ring used up: refilled before the next
@@ -656,10 +659,6 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
                         # are prefetched half a ring ahead)
                         fill_from = (slot + HALF) & (2 * HALF - 1)
                         fill_n = HALF
-                    if not ok:
-                        continue
-                    i = np.uint64(pi[k])
-                    j = np.uint64(pj[k])
                 else:
                     # overflow stream: a hot particle chosen by its excess bound
                     x -= rate0
@@ -694,13 +693,22 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
                     q = pu if first else pw
                     mp = m if first else mu
                     mq = mu if first else m
+                    kmm = (k << _U32) | (mp << _U16) | mq
+                    bnd = cls_b[i, mp] + cls_b[j, mq]
                 g2 = 0.0
                 for c in range(dim):
                     g[c] = cur[p, c] - cur[q, c]
                     g2 += g[c] * g[c]
-                bp = hot_b[i, mp] if hot[p] else cls_b[i, mp]
-                bq = hot_b[j, mq] if hot[q] else cls_b[j, mq]
-                y = float(wa & _M32) * _TO_UNIT32 * (bp + bq)
+                hp = hot[p] != 0
+                hq = hot[q] != 0
+                k = kmm >> _U32
+                mp = (kmm >> _U16) & _M16
+                mq = kmm & _M16
+                i = np.uint64(pi[k])
+                j = np.uint64(pj[k])
+                if hp | hq:
+                    bnd = (hot_b[i, mp] if hp else cls_b[i, mp]) + (hot_b[j, mq] if hq else cls_b[j, mq])
+                y = float(wa & _M32) * _TO_UNIT32 * bnd
                 if y * y >= g2:
                     continue
                 # accepted
