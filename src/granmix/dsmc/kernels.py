@@ -392,24 +392,50 @@ def _scatter(src, dst, start, com, scale, cls_n, cls_of, cls_start, cls_b, cfill
         a2 = 0.0
         a4 = 0.0
         mx = 0.0
+        # fill pointers and maxima of the first three classes in registers (the
+        # rows come in runs of one class: the branches are well predicted)
+        f0 = np.uint64(cfill[0])
+        f1 = np.uint64(cfill[1]) if nk > 1 else _U0
+        f2 = np.uint64(cfill[2]) if nk > 2 else _U0
+        b0 = 0.0
+        b1 = 0.0
+        b2 = 0.0
         for p in range(np.uint64(start[s]), np.uint64(start[s + 1])):
             m = cls_of[p]
-            q = np.uint64(cfill[m])
+            if m == 0:
+                q = f0
+                f0 += _U1
+            elif m == 1:
+                q = f1
+                f1 += _U1
+            elif m == 2:
+                q = f2
+                f2 += _U1
+            else:
+                q = np.uint64(cfill[m])
+                cfill[m] = q + _U1
             w = 0.0
             for c in range(dim):
                 x = (src[p, c] - com[c]) * scale
                 dst[q, c] = x
                 w += x * x
-            cfill[m] = q + _U1
             a2 += w
             a4 += w * w
             if w > mx:
                 mx = w
-            if w > cls_b[s, m]:
+            if m == 0:
+                b0 = max(b0, w)
+            elif m == 1:
+                b1 = max(b1, w)
+            elif m == 2:
+                b2 = max(b2, w)
+            elif w > cls_b[s, m]:
                 cls_b[s, m] = w
         e2[s] = a2
         e4[s] = a4
         vmax2[s] = mx
+        for m in range(min(nk, 3)):
+            cls_b[s, m] = b0 if m == 0 else (b1 if m == 1 else b2)
         for m in range(nk):
             cls_b[s, m] = math.sqrt(cls_b[s, m])
 
