@@ -727,17 +727,22 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
                     g2 += g[c] * g[c]
                 hp = hot[p] != 0
                 hq = hot[q] != 0
-                k = kmm >> _U32
-                mp = (kmm >> _U16) & _M16
-                mq = kmm & _M16
-                i = np.uint64(pi[k])
-                j = np.uint64(pj[k])
                 if hp | hq:
+                    k = kmm >> _U32
+                    mp = (kmm >> _U16) & _M16
+                    mq = kmm & _M16
+                    i = np.uint64(pi[k])
+                    j = np.uint64(pj[k])
                     bnd = (hot_b[i, mp] if hp else cls_b[i, mp]) + (hot_b[j, mq] if hq else cls_b[j, mq])
                 y = float(wa & _M32) * _TO_UNIT32 * bnd
                 if y * y >= g2:
                     continue
                 # accepted
+                k = kmm >> _U32
+                mp = (kmm >> _U16) & _M16
+                mq = kmm & _M16
+                i = np.uint64(pi[k])
+                j = np.uint64(pj[k])
                 if dim == 3:
                     while True:
                         # one draw, a 32-bit half per coordinate of the disc point
