@@ -8,23 +8,24 @@ counters, records), everything a checkpoint needs.  :func:`simulate` (in
 Algorithm (details and measured effects in docs/dsmc.md):
 
 * no cells; species-sorted velocity rows, no per-particle label;
-* rows of each species kept sorted into speed classes whose bounds b are the
-  exact maxima of |v| (about the centre of mass) of their members; pair (p, q)
-  has the majorant b_p + b_q >= |g|, sampled by picking one particle with
-  probability proportional to its class bound and the other uniformly; after
-  each collision a particle that got faster moves up to the class of its new
-  speed (swaps; one that got slower keeps its class, whose bound still holds,
-  until the sweep) and bounds are raised if needed, so no candidate can exceed
-  its majorant (no majorant-overflow bias);
-* acceptance |g|/(b_p + b_q); sigma drawn directly from the (sigma.g)-weighted
-  hemisphere distribution;
+* rows of each species sorted into speed classes at each sweep, with bounds
+  b the exact maxima of |v| (about the centre of mass) of their members;
+  pair (p, q) has the majorant b_p + b_q >= |g|, sampled by picking one
+  particle with probability proportional to its class bound and the other
+  uniformly, from tables fixed for the whole step; a particle that a
+  collision makes faster than its class's bound becomes "hot", with its
+  class's hot bound (raised as needed), whose excess a second candidate
+  stream proposes, so no candidate can exceed its majorant (exact thinning,
+  no majorant-overflow bias);
+* acceptance |g|/(B_p + B_q) (B the hot bound for hot particles); sigma
+  drawn directly from the (sigma.g)-weighted hemisphere distribution;
 * time advanced by 1/R per candidate, R the total majorant rate;
 * the run is cut into steps of ``step`` collisions per particle (from the
   Gaussian collision frequency at the current temperatures); after each
   step a sweep applies the heating (white noise: one kick of variance
-  xi0^2 dt per component, three-point or Gaussian, symmetric splitting; free cooling:
-  rescaling to the target mixture temperature; elastic bath: the bath
-  species redrawn from its Maxwellian), removes the centre-of-mass
+  xi0^2 dt per component, three-point or Gaussian, symmetric splitting; free
+  cooling: rescaling to the target mixture temperature; elastic bath: the
+  bath species redrawn from its Maxwellian), removes the centre-of-mass
   velocity, rebuilds the speed classes and records the temperatures.
 """
 
