@@ -24,8 +24,9 @@ from numba.core import cgutils
 from numba.core.extending import intrinsic
 
 __all__ = ["seed_state", "ZIG_X", "ZIG_R", "normals", "uniforms", "run_steps",
-           "collide_once", "sample_normal_direction", "MODE_NONE", "MODE_WHITE_NOISE",
-           "MODE_FREE_COOLING", "MODE_BATH"]
+           "collide_once", "sample_normal_direction", "three_point", "KICK_UNIT", "MODE_NONE",
+           "MODE_WHITE_NOISE", "MODE_FREE_COOLING", "MODE_BATH", "KICK_THREE_POINT",
+           "KICK_GAUSSIAN"]
 
 MODE_NONE, MODE_WHITE_NOISE, MODE_FREE_COOLING, MODE_BATH = 0, 1, 2, 3
 KICK_THREE_POINT, KICK_GAUSSIAN = 0, 1
