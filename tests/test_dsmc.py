@@ -88,8 +88,9 @@ def test_monodisperse_white_noise_a2_van_noije_ernst(alpha):
     assert math.isnan(res.temperature_ratio)
 
 
-@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("dim", [2, 3, 4])
 def test_white_noise_binary_matches_theory(dim):
+    # d = 4: the general collision rule, and kicks spanning two draws per particle
     mix = Mixture.binary(2.0, 1.0, 1.0, 0.9, dim=dim)
     res = simulate(mix, WhiteNoise(), particles=20000, collisions=200, burn_in=20, seed=11)
     th = steady_state(mix, WhiteNoise())
@@ -99,18 +100,6 @@ def test_white_noise_binary_matches_theory(dim):
         assert _close(res.temperatures[i], res.temperatures_err[i], th.temperatures[i],
                       TOL_GAUSS)
     assert 0.5 < res.collisions_per_particle / 200 < 1.5
-
-
-def test_white_noise_4d_matches_theory():
-    # d = 4: the general collision rule, and kicks spanning two draws per particle
-    mix = Mixture.binary(2.0, 1.5, 1.0, 0.9, dim=4)
-    res = simulate(mix, WhiteNoise(), particles=20000, collisions=200, burn_in=20, seed=3)
-    th = steady_state(mix, WhiteNoise())
-    assert _close(res.temperature_ratio, res.temperature_ratio_err, th.temperature_ratio,
-                  TOL_GAUSS)
-    for i in range(2):
-        assert _close(res.temperatures[i], res.temperatures_err[i], th.temperatures[i],
-                      TOL_GAUSS)
 
 
 def test_three_point_and_gaussian_kicks_agree():
