@@ -218,7 +218,7 @@ def uniforms(rng, n):
 
 
 # ------------------------------------------------------- collision rule
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _delta(g, g2, dim, buf, s0, s1, s2, s3, zx, zr):
     """Write (sigma.g) sigma into ``buf`` for sigma drawn with density
     proportional to (sigma.g) on the hemisphere sigma.g > 0.
@@ -241,10 +241,10 @@ def _delta(g, g2, dim, buf, s0, s1, s2, s3, zx, zr):
         return s0, s1, s2, s3
     if dim == 3:
         while True:
+            # one draw, a 32-bit half per coordinate of the disc point
             r, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-            a = 2.0 * _unit(r) - 1.0
-            r, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-            b = 2.0 * _unit(r) - 1.0
+            a = float(r >> _U32) * _TO_UNIT31 - 1.0
+            b = float(r & _M32) * _TO_UNIT31 - 1.0
             q = a * a + b * b
             if q < 1.0:
                 break
@@ -744,29 +744,7 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
                 mq = kmm & _M16
                 i = np.uint64(pi[k])
                 j = np.uint64(pj[k])
-                if dim == 3:
-                    while True:
-                        # one draw, a 32-bit half per coordinate of the disc point
-                        rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                        da = float(rr >> _U32) * _TO_UNIT31 - 1.0
-                        db = float(rr & _M32) * _TO_UNIT31 - 1.0
-                        dq = da * da + db * db
-                        if dq < 1.0:
-                            break
-                    dh = 2.0 * math.sqrt(1.0 - dq)
-                    gn = math.sqrt(g2)
-                    buf[0] = 0.5 * (g[0] - gn * da * dh)
-                    buf[1] = 0.5 * (g[1] - gn * db * dh)
-                    buf[2] = 0.5 * (g[2] - gn * (1.0 - 2.0 * dq))
-                elif dim == 2:
-                    rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                    ds = 2.0 * _unit(rr) - 1.0
-                    dc2 = 1.0 - ds * ds
-                    dcs = ds * math.sqrt(dc2)
-                    buf[0] = dc2 * g[0] - dcs * g[1]
-                    buf[1] = dc2 * g[1] + dcs * g[0]
-                else:
-                    s0, s1, s2, s3 = _delta(g, g2, dim, buf, s0, s1, s2, s3, zx, zr)
+                s0, s1, s2, s3 = _delta(g, g2, dim, buf, s0, s1, s2, s3, zx, zr)
                 a = ap[k]
                 b = aq[k]
                 wp = 0.0
