@@ -184,7 +184,7 @@ class Replica:
     """One independent DSMC system: set-up and full dynamic state."""
 
     #: names of the dynamic arrays saved in a checkpoint
-    STATE = ("v", "layout", "rng", "vmax2", "temps", "tref", "clock", "counts", "tally", "hist",
+    STATE = ("v", "layout", "rng", "temps", "tref", "clock", "counts", "tally", "hist",
              "rec_t", "rec_T", "rec_q", "rec_lns", "counts_burn", "progress", "wall")
 
     def __init__(self, config: Config):
@@ -277,12 +277,10 @@ class Replica:
         self.v = np.ascontiguousarray(v)
         # class starts of the rows (set by the kernel's first sort; -1: unsorted)
         self.layout = np.full((ns, len(SPEED_CLASS_EDGES) + 2), -1, dtype=np.int64)
-        self.vmax2 = np.zeros(ns)
         self.temps = np.zeros(ns)
         for s in range(ns):
             blk = self.v[self.start[s]:self.start[s + 1]]
             w2 = np.einsum("ij,ij->i", blk, blk)
-            self.vmax2[s] = w2.max()
             self.temps[s] = self.mass[s] * w2.sum() / (d * blk.shape[0])
         self.tref = self.temps.copy()
         self.clock = np.zeros(2)
@@ -318,7 +316,7 @@ class Replica:
         rec_T = np.empty((n_steps, self.rec_T.shape[1]))
         rec_q = np.empty_like(rec_T)
         rec_lns = np.empty(n_steps)
-        K.run_steps(self.v, self.layout, self.start, self.mass, self.rng, self.vmax2, self.temps, self.tref,
+        K.run_steps(self.v, self.layout, self.start, self.mass, self.rng, self.temps, self.tref,
                     self.clock,
                     self.counts, self.tally, self.hist, self.pi, self.pj, self.pk, self.ap,
                     self.aq, self.nu_w, self.fpar, self.ipar, self.cedges, self._scratch,

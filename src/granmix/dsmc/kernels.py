@@ -376,10 +376,10 @@ def _classify(src, start, mass, com, scale, tref, cedges, edge2, cls_n, cls_of, 
 
 @njit(cache=True)
 def _scatter(src, dst, start, com, scale, cls_n, cls_of, cls_start, cls_b, cfill, e2, e4,
-             vmax2, dtag):
+             dtag):
     """Write x = (src - com) * scale to ``dst`` sorted by class within each species
     (stable counting sort on cls_of), with the class starts, the exact class
-    bounds (max |x| of the members) and the moments sum |x|^2, sum |x|^4, max |x|^2."""
+    bounds (max |x| of the members) and the moments sum |x|^2, sum |x|^4."""
     dim = len(dtag)
     nk = cls_n.shape[1]
     for s in range(start.shape[0] - 1):
@@ -392,7 +392,6 @@ def _scatter(src, dst, start, com, scale, cls_n, cls_of, cls_start, cls_b, cfill
         cls_start[s, nk] = pos
         a2 = 0.0
         a4 = 0.0
-        mx = 0.0
         # fill pointers and maxima of the first three classes in registers (the
         # rows come in runs of one class: the branches are well predicted)
         f0 = np.uint64(cfill[0])
@@ -422,8 +421,6 @@ def _scatter(src, dst, start, com, scale, cls_n, cls_of, cls_start, cls_b, cfill
                 w += x * x
             a2 += w
             a4 += w * w
-            if w > mx:
-                mx = w
             if m == 0:
                 b0 = max(b0, w)
             elif m == 1:
@@ -434,7 +431,6 @@ def _scatter(src, dst, start, com, scale, cls_n, cls_of, cls_start, cls_b, cfill
                 cls_b[s, m] = w
         e2[s] = a2
         e4[s] = a4
-        vmax2[s] = mx
         for m in range(min(nk, 3)):
             cls_b[s, m] = b0 if m == 0 else (b1 if m == 1 else b2)
         for m in range(nk):
@@ -461,7 +457,7 @@ def _layout_bounds(v, start, layout, cls_start, cls_b, dtag):
 
 
 @njit(cache=True)
-def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, tally, hist,
+def run_steps(v, layout, start, mass, rng, temps, tref, clock, counts, tally, hist,
               pi, pj, pk, ap, aq, nu_w, fpar, ipar, cedges, scratch, zx, zr,
               n_steps, step0, rec_t, rec_T, rec_q, rec_lns, dtag):
     """Advance ``n_steps`` steps; each step is a collision phase of duration
@@ -514,7 +510,6 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
     e4 = np.empty(ns)
     e2b = np.empty(ns)
     e4b = np.empty(ns)
-    vm2 = np.empty(ns)
     ncount = np.empty(ns)
     inv_n = np.empty(ns)
     inv_n1 = np.empty(ns)
@@ -565,7 +560,7 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
         # a fresh state: sort into classes first
         _classify(v, start, mass, com, 1.0, tref, cedges, edge2, cls_n, cls_of, dtag)
         _scatter(v, scratch, start, com, 1.0, cls_n, cls_of, cls_start, cls_b, cfill, e2, e4,
-                 vm2, dtag)
+                 dtag)
         cur = scratch
         alt = v
         in_scratch = True
@@ -913,7 +908,7 @@ def run_steps(v, layout, start, mass, rng, vmax2, temps, tref, clock, counts, ta
         if mode != 1:
             _classify(cur, start, mass, com, scale, tref, cedges, edge2, cls_n, cls_of, dtag)
         _scatter(cur, alt, start, com, scale, cls_n, cls_of, cls_start, cls_b, cfill, e2, e4,
-                 vmax2, dtag)
+                 dtag)
         tmp_arr = cur
         cur = alt
         alt = tmp_arr
