@@ -80,3 +80,11 @@ def test_dsmc_kick_option():
                   "--quiet", "--no-series")
     assert ok.returncode == 0, ok.stderr
     assert 0.8 < json.loads(ok.stdout)["temperature_ratio"] < 0.97
+
+
+def test_dsmc_kick_choices_are_the_engines():
+    # the command lists the kicks itself (no numba import for --help): kept in step
+    from granmix.cli.dsmc import dsmc
+    from granmix.dsmc.engine import KICKS
+    option = next(p for p in dsmc.params if p.name == "kick")
+    assert list(option.type.choices) == list(KICKS)
