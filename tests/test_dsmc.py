@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from granmix import ElasticBath, FreeCooling, GaussianThermostat, Mixture, ParameterError, WhiteNoise
-from granmix.dsmc import DSMCResult, simulate
+from granmix.dsmc import DSMCResult, default_step, simulate
 from granmix.theory import collision_frequency, steady_state
 
 TOL_GAUSS = 0.006
@@ -234,10 +234,42 @@ def test_three_species_white_noise_matches_theory():
 
 def test_drift_after_burn_in_is_reported():
     mix = Mixture.binary(2.0, 1.0, 1.0, 0.9, dim=3)
-    # a cold start heating up during a short production: the halves differ by
-    # z ~ 6.5 (seeds 1-6); with 30 collisions z ~ 4.9, at the threshold of 5
+    # a cold start heating up during a short production: at step 0.5 (20
+    # records) the halves differ by z ~ 6.0-6.3 (seeds 1-6); with 30
+    # collisions z ~ 4.9, at the threshold of 5
     cold = simulate(mix, WhiteNoise(), particles=4000, collisions=10, burn_in=0, seed=1,
-                    initial_temperatures=[0.05, 0.05])
+                    initial_temperatures=[0.05, 0.05], step=0.5)
     assert any("increase burn_in" in m for m in cold.messages)
-    warm = simulate(mix, WhiteNoise(), particles=4000, collisions=30, burn_in=5, seed=1)
+    warm = simulate(mix, WhiteNoise(), particles=4000, collisions=30, burn_in=5, seed=1,
+                    step=0.5)
     assert not any("increase burn_in" in m for m in warm.messages)
+
+
+def test_white_noise_step_average_keeps_the_splitting_bias_small():
+    """The white-noise temperatures are averages over each step of the split
+    dynamics; at step 2 they agree with step 0.25 (measured: +2e-4 in gamma,
+    docs/dsmc.md), where the values at the kicks were 6e-3 low."""
+    mix = Mixture.binary(2.0, 1.0, 1.0, 0.9, dim=3)
+    r = {st: simulate(mix, WhiteNoise(), particles=20000, collisions=600, burn_in=20, seed=5,
+                      step=st) for st in (0.25, 2.0)}
+    diff = r[2.0].temperature_ratio - r[0.25].temperature_ratio
+    err = math.hypot(r[2.0].temperature_ratio_err, r[0.25].temperature_ratio_err)
+    assert err < 0.0015
+    assert abs(diff) < 3 * err + 5e-4
+    # the series: step averages at the steps' midpoints
+    t = r[2.0].time
+    assert t[0] > 0 and np.all(np.diff(t) > 0)
+
+
+def test_default_step_follows_the_dissipation():
+    binary = Mixture.binary(2.0, 1.0, 1.0, 0.9)
+    assert default_step(binary, WhiteNoise()) == pytest.approx(0.2 / (1 - 0.81))
+    # the most inelastic pair sets it
+    mixed = Mixture.binary(2.0, 1.0, 1.0, {"11": 0.5, "22": 0.95, "12": 0.9})
+    assert default_step(mixed, WhiteNoise()) == pytest.approx(0.2 / 0.75)
+    # nearly elastic: capped at the other heatings' step
+    assert default_step(Mixture.binary(2.0, restitution=0.99), WhiteNoise()) == 2.0
+    assert default_step(Mixture.binary(2.0, restitution=1.0), WhiteNoise()) == 2.0
+    assert default_step(binary, FreeCooling()) == default_step(binary, None) == 2.0
+    res = simulate(binary, WhiteNoise(), particles=2000, collisions=5, burn_in=0, seed=1)
+    assert res.step == default_step(binary, WhiteNoise())

@@ -31,19 +31,28 @@ def test_binary_alpha_09_matches_theory_long(dim, heating):
 
 
 def test_white_noise_step_error_is_small_at_the_default():
+    """At the default step the splitting bias is below the error bars of long
+    runs: gamma at alpha = 0.9 and T of a monodisperse alpha = 0.5 gas against
+    quarter-size steps (docs/dsmc.md: about 1e-4 both)."""
     mix = Mixture.binary(2.0, 1.0, 1.0, 0.9, dim=3)
     runs = {st: simulate(mix, WhiteNoise(), particles=20000, collisions=1500, burn_in=20,
-                         seed=41, step=st) for st in (0.25, 0.5, 2.0)}
+                         seed=41, step=st, workers=2) for st in (0.25, None, 4.0)}
     ref = runs[0.25]
-    for st in (0.5, 2.0):
+    for st in (None, 4.0):
         r = runs[st]
         diff = r.temperature_ratio - ref.temperature_ratio
         err = np.hypot(r.temperature_ratio_err, ref.temperature_ratio_err)
-        if st == 0.5:
-            assert abs(diff) < 3 * err + 5e-4
-        else:
-            # the O(step^2) splitting bias is visible at step 2 (about -0.5 %)
-            assert diff < 0 and abs(diff) > 2 * err
+        # step 4: +1e-3 expected (the values at the kicks: -2.5e-2)
+        assert abs(diff) < 3 * err + (2e-4 if st is None else 1.5e-3)
+    mono = Mixture.create([1.0], [1.0], [1.0], 0.5, dim=3)
+    default = simulate(mono, WhiteNoise(), particles=20000, collisions=1500, burn_in=20,
+                       seed=42, workers=2)
+    assert default.step == pytest.approx(0.2 / 0.75)
+    fine = simulate(mono, WhiteNoise(), particles=20000, collisions=1500, burn_in=20,
+                    seed=42, step=default.step / 4, workers=2)
+    diff = default.temperatures[0] / fine.temperatures[0] - 1
+    err = np.hypot(default.temperatures_err[0], fine.temperatures_err[0]) / fine.temperatures[0]
+    assert abs(diff) < 3 * err + 3e-4
 
 
 def test_van_noije_ernst_a2_long():

@@ -23,8 +23,9 @@ from granmix.cli.options import (dump_json, heating_from_options, mixture_from_o
 @click.option("--workers", type=int, default=1, show_default=True,
               help="Independent replicas run in parallel processes, combined.")
 @click.option("--step", type=float, default=None,
-              help="Collisions per particle between heating sweeps "
-                   "(default 0.5 for white noise, 2 otherwise).")
+              help="Collisions per particle between heating sweeps (default: "
+                   "0.2/(1-alpha^2) for white noise, alpha the smallest, at most 2; "
+                   "2 otherwise).")
 @click.option("--kick", type=click.Choice(["three-point", "gaussian"]), default="three-point",
               show_default=True,
               help="White-noise kicks: three-point (the Gaussian's first four moments, "

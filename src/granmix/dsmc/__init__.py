@@ -11,6 +11,7 @@ docs/dsmc.md for the algorithm and its measured performance.
 """
 
 from granmix.dsmc.engine import Replica
-from granmix.dsmc.run import DEFAULT_BURN_IN, DEFAULT_STEP, DSMCResult, simulate
+from granmix.dsmc.run import DEFAULT_BURN_IN, DEFAULT_STEP, DSMCResult, default_step, simulate
 
-__all__ = ["simulate", "DSMCResult", "Replica", "DEFAULT_BURN_IN", "DEFAULT_STEP"]
+__all__ = ["simulate", "DSMCResult", "Replica", "DEFAULT_BURN_IN", "DEFAULT_STEP",
+           "default_step"]

@@ -473,8 +473,10 @@ def run_steps(v, layout, start, mass, rng, temps, tref, clock, counts, tally, hi
     clock = [t (candidate clock), t_sweep (time of the last sweep)]
     tally = [candidates, steps done]
     tref = temperatures that set the speed-class edges of the current order.
-    Records (per step r): rec_t[r] time, rec_T[r, s] temperatures,
-    rec_q[r, s] = <|v|^4>/<|v|^2>^2, rec_lns[r] = f - 1 with f the free-cooling
+    Records (per step r): rec_t[r] time (the step's end), rec_T[r, s]
+    temperatures (white noise: averaged over the step; otherwise at its end),
+    rec_q[r, s] = <|v|^4>/<|v|^2>^2 (white noise: the mean of its values just
+    before and just after the kick), rec_lns[r] = f - 1 with f the free-cooling
     velocity rescaling factor (Haff's law over the step, exact for a kernel
     homogeneous in the speeds: zeta(T_target) = 2 (f - 1)/dt).
     dtag : a tuple of d zeros; its length, part of the type, makes d a
@@ -510,6 +512,8 @@ def run_steps(v, layout, start, mass, rng, temps, tref, clock, counts, tally, hi
     e4 = np.empty(ns)
     e2b = np.empty(ns)
     e4b = np.empty(ns)
+    e2i = np.empty(ns)
+    average = mode == MODE_WHITE_NOISE
     ncount = np.empty(ns)
     inv_n = np.empty(ns)
     inv_n1 = np.empty(ns)
@@ -627,6 +631,12 @@ def run_steps(v, layout, start, mass, rng, temps, tref, clock, counts, tally, hi
         for kk in range(npair + 1):
             tcum1[kk] = 0.0
         rate = rate0
+        # white noise: the time integral over the step of sum |v|^2 per
+        # species, as (value at the end) dt - sum over the collisions of
+        # (change) (time since the sweep); the end value comes from the kick
+        # pass, which reads the rows in the same order however the run is cut
+        for sp in range(ns):
+            e2i[sp] = 0.0
         if rate > 0.0:
             inv = 1.0 / rate
             slot = 0
@@ -744,15 +754,25 @@ def run_steps(v, layout, start, mass, rng, temps, tref, clock, counts, tally, hi
                 b = aq[k]
                 wp = 0.0
                 wq = 0.0
+                wpo = 0.0
+                wqo = 0.0
                 for c in range(dim):
-                    x1 = cur[p, c] - a * buf[c]
+                    x0 = cur[p, c]
+                    wpo += x0 * x0
+                    x1 = x0 - a * buf[c]
                     cur[p, c] = x1
                     wp += x1 * x1
                     if b != 0.0:
-                        x2 = cur[q, c] + b * buf[c]
+                        x0 = cur[q, c]
+                        wqo += x0 * x0
+                        x2 = x0 + b * buf[c]
                         cur[q, c] = x2
                         wq += x2 * x2
                 counts[i, j] += 1
+                if average:
+                    since = t - t_sweep
+                    e2i[i] += (wp - wpo) * since
+                    e2i[j] += (wq - wqo) * since
                 # a particle faster than its bound becomes hot (or raises its
                 # hot group's bound); the overflow stream's rates follow
                 any_change = False
@@ -917,15 +937,17 @@ def run_steps(v, layout, start, mass, rng, temps, tref, clock, counts, tally, hi
             com[c] = 0.0
         for s in range(ns):
             tn = mass[s] * e2[s] / (dim * ncount[s])
-            qn = ncount[s] * e4[s] / (e2[s] * e2[s])
-            if mode == 1:
-                tb = mass[s] * e2b[s] / (dim * ncount[s])
+            if average:
+                # white noise: T averaged over the step (e2b: the sum at its
+                # end, before the kick); q just before and just after the kick,
+                # averaged (a ratio of time averages would mix in the
+                # temperature's own variation over the step)
+                rec_T[r, s] = mass[s] * (e2b[s] - e2i[s] / dt) / (dim * ncount[s])
                 qb = ncount[s] * e4b[s] / (e2b[s] * e2b[s])
-                rec_T[r, s] = 0.5 * (tn + tb)
-                rec_q[r, s] = 0.5 * (qn + qb)
+                rec_q[r, s] = 0.5 * (ncount[s] * e4[s] / (e2[s] * e2[s]) + qb)
             else:
                 rec_T[r, s] = tn
-                rec_q[r, s] = qn
+                rec_q[r, s] = ncount[s] * e4[s] / (e2[s] * e2[s])
             temps[s] = tn
         t_sweep = t_end
         rec_t[r] = t_end

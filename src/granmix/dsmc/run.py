@@ -19,16 +19,35 @@ from granmix.dsmc import kernels as K
 from granmix.dsmc.engine import HIST_BINS, HIST_WIDTH, Config, Replica
 from granmix.mixture import Mixture, ParameterError
 
-__all__ = ["simulate", "DSMCResult", "DEFAULT_BURN_IN", "DEFAULT_STEP",
+__all__ = ["simulate", "DSMCResult", "DEFAULT_BURN_IN", "DEFAULT_STEP", "default_step",
            "replica_checkpoint_path"]
 
 log = logging.getLogger("granmix.dsmc")
 
 #: burn-in (collisions per particle) when ``burn_in=None``
 DEFAULT_BURN_IN = 50.0
-#: collisions per particle between two sweeps (heating, classes, record), by heating:
-#: white noise carries an O(step^2) splitting error (docs/dsmc.md), the others none
-DEFAULT_STEP = {"white-noise": 0.5, "other": 2.0}
+#: collisions per particle between two sweeps (heating, classes, record) when
+#: ``step=None``: "other" for the heatings without splitting error; for white
+#: noise (an O(step^2) splitting error, docs/dsmc.md) "white-noise" / (1 - alpha^2)
+#: with alpha the smallest restitution, at most "other": the bias follows the
+#: fraction of the energy that one step dissipates and the noise puts back
+DEFAULT_STEP = {"white-noise": 0.2, "other": 2.0}
+
+
+def default_step(mixture: Mixture, heating) -> float:
+    """The ``step`` that :func:`simulate` takes when none is given (DEFAULT_STEP).
+
+    White noise: 0.2 / (1 - alpha^2), alpha the smallest restitution of the
+    mixture (1.05 at alpha = 0.9, 0.27 at alpha = 0.5), at most 2; otherwise 2.
+    """
+    from granmix.heating import WhiteNoise
+    other = DEFAULT_STEP["other"]
+    if not isinstance(heating, WhiteNoise):
+        return other
+    loss = float(np.max(1.0 - np.asarray(mixture.restitution, dtype=float) ** 2))
+    if loss <= DEFAULT_STEP["white-noise"] / other:
+        return other
+    return DEFAULT_STEP["white-noise"] / loss
 #: wall seconds a kernel call aims at (progress and checkpoint granularity)
 _CHUNK_SECONDS = 0.25
 
@@ -57,7 +76,9 @@ class DSMCResult:
     cooling_rate, cooling_rate_err : free cooling only, zeta at the reported
         mixture temperature [1/time]; NaN otherwise.
     time, temperature_series : (n,) and (n, N) time series of replica 0
-        (burn-in included) every ``samples`` collisions per particle.
+        (burn-in included) every ``samples`` collisions per particle; under
+        white noise each value is the average over its step, placed at the
+        step's midpoint.
     histogram_edges (B+1,), histograms (N, B), gaussian (B,) : density of
         c = v_x/v0_s (all Cartesian components, v0_s = sqrt(2 T_s/m_s)) after
         burn-in, and the Gaussian exp(-c^2)/sqrt(pi) at the bin centres.
@@ -237,8 +258,10 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
     progress : show a progress bar on stderr (after 2 s, only on a terminal).
     samples : interval of the returned time series, collisions per particle.
     step : collisions per particle between two sweeps (heating applied,
-        speed classes rebuilt, temperatures recorded); None: 0.5 for white
-        noise, whose splitting error is O(step^2) (docs/dsmc.md), 2 otherwise.
+        speed classes rebuilt, temperatures recorded); None: ``default_step``,
+        for white noise 0.2 / (1 - alpha_min^2) (its splitting error is
+        O(step^2), about 1e-4 in the temperatures there, docs/dsmc.md), 2
+        otherwise.
     initial_temperatures : (N,) starting temperatures (default: the theory's
         steady state; all 1 without heating).
     kick : white-noise kicks, one per velocity component and step, of variance
@@ -257,8 +280,7 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
     _check_number("checkpoint_interval", checkpoint_interval, 0, allow_equal=False)
     _check_number("samples", samples, 0, allow_equal=False)
     if step is None:
-        from granmix.heating import WhiteNoise
-        step = DEFAULT_STEP["white-noise" if isinstance(heating, WhiteNoise) else "other"]
+        step = default_step(mixture, heating)
     _check_number("step", step, 0, allow_equal=False)
     if step > 10:
         raise ParameterError(f"step: at most 10 collisions per particle, got {step}")
@@ -422,6 +444,10 @@ def _combine(mixture, heating, summaries, cfg, seed, particles, workers, message
     accepted = int(total_counts.sum())
     wall = max(wall, 1e-12)
     step_idx = np.arange(0, len(s0["rec_t"]), s0["record_every"])
+    series_t = s0["rec_t"]
+    if s0["mode"] == K.MODE_WHITE_NOISE:
+        # the white-noise records are averages over their steps
+        series_t = series_t - 0.5 * np.diff(np.concatenate([[0.0], series_t]))
     edges = np.linspace(-HIST_WIDTH, HIST_WIDTH, HIST_BINS + 1)
     width = edges[1] - edges[0]
     tot = hist.sum(axis=1, keepdims=True)
@@ -437,6 +463,6 @@ def _combine(mixture, heating, summaries, cfg, seed, particles, workers, message
         workers=workers, replicas=len(summaries), burn_in=cfg.burn_in, step=cfg.step,
         heating="none" if heating is None else heating.name, dim=d,
         cooling_rate=float(cooling), cooling_rate_err=float(cooling_err),
-        time=s0["rec_t"][step_idx].copy(), temperature_series=s0["rec_T"][step_idx].copy(),
+        time=series_t[step_idx].copy(), temperature_series=s0["rec_T"][step_idx].copy(),
         histogram_edges=edges, histograms=dens, gaussian=np.exp(-centres**2) / math.sqrt(math.pi),
         resumed=bool(resumed), messages=tuple(messages))
