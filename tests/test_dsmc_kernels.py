@@ -126,3 +126,26 @@ def test_three_point_kick_has_the_gaussian_moments():
     # the Gaussian's moments up to the fourth, so the splitting stays second order
     assert abs(2 * p * K.KICK_UNIT**2 - 1) < 1e-15
     assert abs(2 * p * K.KICK_UNIT**4 / 3 - 1) < 2e-6
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.one_of(st.just(0.0), st.floats(1e-6, 1e3)), min_size=1, max_size=24)
+       .filter(lambda w: sum(w) > 0))
+def test_alias_table_reproduces_the_weights(weights):
+    """Walker's alias table of the main-stream entries: each entry's probability,
+    summed over the slots, equals its weight's share; zero weights never drawn."""
+    w = np.asarray(weights)
+    n = w.size
+    cum = np.concatenate([[0.0], np.cumsum(w)])
+    slot_e, slot_a, slot_t = (np.empty(n, dtype=np.uint64) for _ in range(3))
+    work = [np.empty(n, dtype=np.int64) for _ in range(2)]
+    k = K._alias_table(cum, n, slot_e, slot_a, slot_t, *work)
+    assert k == np.count_nonzero(np.diff(cum) > 0)
+    prob = np.zeros(n)
+    for s in range(k):
+        keep = int(slot_t[s]) / 2**32
+        prob[int(slot_e[s])] += keep / k
+        prob[int(slot_a[s])] += (1 - keep) / k
+    share = np.diff(cum) / cum[-1]
+    assert np.allclose(prob, share, rtol=0, atol=1e-9)
+    assert np.all(prob[share == 0] == 0)

@@ -337,6 +337,53 @@ def _type_rates(pi, pj, pk, ncount, weight, tcum):
 
 
 @njit(cache=True)
+def _alias_table(cum, n, slot_e, slot_a, slot_t, small, large):
+    """Walker's alias table (Vose's construction) of the entries e < n with
+    weights cum[e + 1] - cum[e] > 0: slot k of the returned count K is drawn
+    uniformly, then entry slot_e[k] if a uniform 32-bit integer is below
+    slot_t[k], else slot_a[k].  Entries of zero weight are left out."""
+    kk = 0
+    tot = cum[n]
+    for e in range(n):
+        if cum[e + 1] > cum[e]:
+            slot_e[kk] = e
+            kk += 1
+    if kk == 0:
+        return 0
+    scale = kk / tot
+    ns_ = 0
+    nl_ = 0
+    work = np.empty(kk)
+    for k in range(kk):
+        e = slot_e[k]
+        work[k] = (cum[e + 1] - cum[e]) * scale
+        slot_a[k] = e
+        if work[k] < 1.0:
+            small[ns_] = k
+            ns_ += 1
+        else:
+            large[nl_] = k
+            nl_ += 1
+    prob = np.ones(kk)
+    while ns_ > 0 and nl_ > 0:
+        ns_ -= 1
+        s = small[ns_]
+        g = large[nl_ - 1]
+        prob[s] = work[s]
+        slot_a[s] = slot_e[g]
+        work[g] = (work[g] + work[s]) - 1.0
+        if work[g] < 1.0:
+            nl_ -= 1
+            small[ns_] = g
+            ns_ += 1
+    # the rest (within rounding of 1) keep their own entry
+    for k in range(kk):
+        slot_t[k] = np.uint64(min(prob[k], 1.0) * 4294967296.0) if prob[k] < 1.0 \
+            else np.uint64(4294967296)
+    return kk
+
+
+@njit(cache=True)
 def _class_edges(s, mass, tref, cedges, edge2):
     """Squared speed-class edges of species s: cedges * v0, v0 = sqrt(2 tref/m)."""
     v02 = 2.0 * tref[s] / mass[s]
@@ -530,6 +577,11 @@ def run_steps(v, layout, start, mass, rng, temps, tref, clock, counts, tally, hi
     ent_bw = np.empty(n_max)
     ent_us = np.empty(n_max, dtype=np.uint64)
     ent_ub = np.empty((n_max, max(nk - 1, 1)), dtype=np.uint64)
+    slot_e = np.empty(n_max, dtype=np.uint64)
+    slot_a = np.empty(n_max, dtype=np.uint64)
+    slot_t = np.empty(n_max, dtype=np.uint64)
+    al_small = np.empty(n_max, dtype=np.int64)
+    al_large = np.empty(n_max, dtype=np.int64)
     ring_p = np.empty(2 * HALF, dtype=np.uint64)
     ring_q = np.empty(2 * HALF, dtype=np.uint64)
     ring_b = np.empty(2 * HALF)
@@ -621,6 +673,8 @@ def run_steps(v, layout, start, mass, rng, temps, tref, clock, counts, tally, hi
                     for m2 in range(nk - 1):
                         ent_ub[n_entry, m2] = cls_start[usp, m2 + 1]
                     n_entry += 1
+        n_slot = np.uint64(_alias_table(ent_cum, n_entry, slot_e, slot_a, slot_t, al_small,
+                                        al_large))
         for sp in range(ns):
             xs[sp] = 0.0
             for mm in range(nk):
@@ -645,13 +699,13 @@ def run_steps(v, layout, start, mass, rng, temps, tref, clock, counts, tally, hi
             while True:
                 for sl in range(fill_from, fill_from + fill_n):
                     # a main-stream candidate from the step's fixed tables: the
-                    # entry (pair type, side, class) from wc, the two rows from wb
+                    # entry (pair type, side, class) from wc by the alias table,
+                    # the two rows from wb
                     wb, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
                     wc, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                    x_ = float(wc >> _U32) * _TO_UNIT32 * rate0
-                    e_ = _U0
-                    for ee in range(1, n_entry):
-                        e_ += np.uint64(x_ >= ent_cum[np.uint64(ee)])
+                    k_ = ((wc >> _U32) * n_slot) >> _U32
+                    keep = _U0 - np.uint64((wc & _M32) < slot_t[k_])
+                    e_ = (slot_e[k_] & keep) | (slot_a[k_] & ~keep)
                     n_m_ = ent_n[e_]
                     pw_ = ent_lo[e_] + (((wb >> _U32) * n_m_) >> _U32)
                     pu_ = ent_u0[e_] + (((wb & _M32) * ent_nu[e_]) >> _U32)
