@@ -52,8 +52,10 @@ def test_elastic_2d_energy_and_momentum_conserved():
 def test_collision_counts_match_gaussian_rates(step):
     """Accepted collisions per unit time match nu_i (absolute time units).
 
-    At step 10 most particles leave their class's bound between two sweeps, so
-    most collisions involve the overflow stream of hot particles."""
+    Between two sweeps particles leave their class's bound and become hot; a
+    third of the collisions at step 10 (a ninth at step 2) involve them, whose
+    excess bounds only the overflow stream proposes: without that stream both
+    cases fail."""
     mix = Mixture.binary(2.0, 1.3, 2.0, 1.0, dim=3)
     res = simulate(mix, None, particles=6000, collisions=40, burn_in=0, seed=8, step=step)
     c = res.collisions

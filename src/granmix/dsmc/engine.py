@@ -47,7 +47,7 @@ __all__ = ["Replica", "FORMAT", "FORMAT_VERSION", "heating_mode", "split_particl
            "pair_constants"]
 
 FORMAT = "granmix-dsmc-checkpoint"
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 #: white-noise kicks per velocity component and step: three-point (weak
 #: second order, the default) or Gaussian (docs/dsmc.md)
 KICKS = {"three-point": K.KICK_THREE_POINT, "gaussian": K.KICK_GAUSSIAN}
@@ -55,7 +55,7 @@ KICKS = {"three-point": K.KICK_THREE_POINT, "gaussian": K.KICK_GAUSSIAN}
 HIST_WIDTH = 4.0
 HIST_BINS = 80
 #: speed-class edges in units of v0 = sqrt(2T/m) (docs/dsmc.md: measured choice)
-SPEED_CLASS_EDGES = (1.3, 2.0)
+SPEED_CLASS_EDGES = (2.0,)
 
 
 #: names of the heatings the engine simulates (besides None)
