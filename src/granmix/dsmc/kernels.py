@@ -402,34 +402,44 @@ def _speed_class(w, edge2, s, nk):
 
 
 @njit(cache=True)
-def _classify(src, start, mass, com, scale, tref, cedges, edge2, cls_n, cls_of, dtag):
+def _classify(src, start, mass, com, scale, tref, cedges, edge2, cls_n, cls_of, e2, dtag):
     """Speed class of every row of x = (src - com) * scale (edges cedges * v0,
-    v0 from ``tref``) in cls_of, class sizes per species in cls_n."""
+    v0 from ``tref``) in cls_of, class sizes per species in cls_n, sum |x|^2
+    per species in e2."""
     dim = len(dtag)
     nk = cls_n.shape[1]
     for s in range(start.shape[0] - 1):
         _class_edges(s, mass, tref, cedges, edge2)
         for m in range(nk):
             cls_n[s, m] = 0
+        a2 = 0.0
         for p in range(np.uint64(start[s]), np.uint64(start[s + 1])):
             w = 0.0
             for c in range(dim):
                 x = (src[p, c] - com[c]) * scale
                 w += x * x
+            a2 += w
             m = _speed_class(w, edge2, s, nk)
             cls_n[s, m] += 1
             cls_of[p] = m
+        e2[s] = a2
 
 
 @njit(cache=True)
 def _scatter(src, dst, start, com, scale, cls_n, cls_of, cls_start, cls_b, cfill, e2, e4,
-             dtag):
+             hist, hscale, dtag):
     """Write x = (src - com) * scale to ``dst`` sorted by class within each species
     (stable counting sort on cls_of), with the class starts, the exact class
-    bounds (max |x| of the members) and the moments sum |x|^2, sum |x|^4."""
+    bounds (max |x| of the members) and the moments sum |x|^2, sum |x|^4.
+    With hscale[0] > 0, every component x of species s also counts in
+    hist[s, floor(x hscale[s]) + B/2] (B bins; those outside are dropped)."""
     dim = len(dtag)
     nk = cls_n.shape[1]
+    nbins = hist.shape[1]
+    half = nbins // 2
+    binned = hscale[0] > 0.0
     for s in range(start.shape[0] - 1):
+        hs = hscale[s]
         pos = start[s]
         for m in range(nk):
             cls_start[s, m] = pos
@@ -466,6 +476,10 @@ def _scatter(src, dst, start, com, scale, cls_n, cls_of, cls_start, cls_b, cfill
                 x = (src[p, c] - com[c]) * scale
                 dst[q, c] = x
                 w += x * x
+                if binned:
+                    bi = int(math.floor(x * hs)) + half
+                    if 0 <= bi < nbins:
+                        hist[s, bi] += 1.0
             a2 += w
             a4 += w * w
             if m == 0:
@@ -559,6 +573,9 @@ def run_steps(v, layout, start, mass, rng, temps, tref, clock, counts, tally, hi
     e4 = np.empty(ns)
     e2b = np.empty(ns)
     e4b = np.empty(ns)
+    e2k = np.empty(ns)
+    xsum = np.empty((ns, dim))
+    hscale = np.zeros(ns)
     e2i = np.empty(ns)
     average = mode == MODE_WHITE_NOISE
     ncount = np.empty(ns)
@@ -614,9 +631,10 @@ def run_steps(v, layout, start, mass, rng, temps, tref, clock, counts, tally, hi
         in_scratch = False
     else:
         # a fresh state: sort into classes first
-        _classify(v, start, mass, com, 1.0, tref, cedges, edge2, cls_n, cls_of, dtag)
+        _classify(v, start, mass, com, 1.0, tref, cedges, edge2, cls_n, cls_of, e2, dtag)
+        hscale[0] = 0.0
         _scatter(v, scratch, start, com, 1.0, cls_n, cls_of, cls_start, cls_b, cfill, e2, e4,
-                 dtag)
+                 hist, hscale, dtag)
         cur = scratch
         alt = v
         in_scratch = True
@@ -897,9 +915,12 @@ def run_steps(v, layout, start, mass, rng, temps, tref, clock, counts, tally, hi
                     cls_n[s, m] = 0
                 a2 = 0.0
                 a4 = 0.0
+                ak = 0.0
                 mo0 = 0.0
                 mo1 = 0.0
                 mo2 = 0.0
+                for c in range(dim):
+                    xsum[s, c] = 0.0
                 for p in range(np.uint64(start[s]), np.uint64(start[s + 1])):
                     w = 0.0
                     wk = 0.0
@@ -938,16 +959,20 @@ def run_steps(v, layout, start, mass, rng, temps, tref, clock, counts, tally, hi
                         elif c == 2:
                             mo2 += x
                         else:
-                            mom[c] += mass[s] * x
+                            xsum[s, c] += x
                     a2 += w
                     a4 += w * w
+                    ak += wk
                     m = _speed_class(wk, edge2, s, nk)
                     cls_n[s, m] += 1
                     cls_of[p] = m
                 e2b[s] = a2
                 e4b[s] = a4
+                e2k[s] = ak
                 for c in range(min(dim, 3)):
-                    mom[c] += mass[s] * (mo0 if c == 0 else (mo1 if c == 1 else mo2))
+                    xsum[s, c] = mo0 if c == 0 else (mo1 if c == 1 else mo2)
+                for c in range(dim):
+                    mom[c] += mass[s] * xsum[s, c]
             for c in range(dim):
                 com[c] = mom[c] / mtot
         elif mode == 2:
@@ -980,9 +1005,24 @@ def run_steps(v, layout, start, mass, rng, temps, tref, clock, counts, tally, hi
                         z, s0, s1, s2, s3 = _normal_slow(rr, s0, s1, s2, s3, zx, zr)
                     cur[p, c] = sd * z
         if mode != 1:
-            _classify(cur, start, mass, com, scale, tref, cedges, edge2, cls_n, cls_of, dtag)
+            _classify(cur, start, mass, com, scale, tref, cedges, edge2, cls_n, cls_of, e2,
+                      dtag)
+        else:
+            # sum |x - com|^2 after the kick, from the kick pass's sums
+            for s in range(ns):
+                c2 = 0.0
+                for c in range(dim):
+                    c2 += com[c] * (ncount[s] * com[c] - 2.0 * xsum[s, c])
+                e2[s] = e2k[s] + c2
+        # the velocity histogram, every hist_every steps after the burn-in,
+        # binned by the scatter in units of v0 from these sums
+        gstep = step0 + r
+        hscale[0] = 0.0
+        if gstep >= hist_from and (gstep - hist_from) % hist_every == 0:
+            for s in range(ns):
+                hscale[s] = nbins / (2.0 * hwidth * math.sqrt(2.0 * e2[s] / (dim * ncount[s])))
         _scatter(cur, alt, start, com, scale, cls_n, cls_of, cls_start, cls_b, cfill, e2, e4,
-                 dtag)
+                 hist, hscale, dtag)
         tmp_arr = cur
         cur = alt
         alt = tmp_arr
@@ -1006,16 +1046,6 @@ def run_steps(v, layout, start, mass, rng, temps, tref, clock, counts, tally, hi
         t_sweep = t_end
         rec_t[r] = t_end
         rec_lns[r] = lns
-        gstep = step0 + r
-        if gstep >= hist_from and (gstep - hist_from) % hist_every == 0:
-            for s in range(ns):
-                v0 = math.sqrt(2.0 * temps[s] / mass[s])
-                bscale = nbins / (2.0 * hwidth * v0)
-                for p in range(np.uint64(start[s]), np.uint64(start[s + 1])):
-                    for c in range(dim):
-                        bi = int(math.floor((cur[p, c] + hwidth * v0) * bscale))
-                        if 0 <= bi < nbins:
-                            hist[s, bi] += 1.0
     if in_scratch:
         v[:, :] = scratch
     for s in range(ns):
