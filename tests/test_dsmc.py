@@ -275,3 +275,28 @@ def test_default_step_follows_the_dissipation():
     assert default_step(binary, FreeCooling()) == default_step(binary, None) == 2.0
     res = simulate(binary, WhiteNoise(), particles=2000, collisions=5, burn_in=0, seed=1)
     assert res.step == default_step(binary, WhiteNoise())
+
+
+def test_white_noise_step_averages_follow_a_relaxation():
+    """The white-noise records are averages over each step (the collisions'
+    energy changes integrated in time): during the relaxation of an elastic
+    mixture (negligible noise) the records of 2-collision steps equal the
+    averages over the same intervals of a 0.05-collision-step run.  Measured:
+    0.012 at most (the two runs' noise); with the integral's weights reversed
+    0.070."""
+    mix = Mixture.binary(3.0, 1.5, 1.0, 1.0, dim=3)
+    kw = dict(particles=20000, collisions=12, burn_in=0, seed=4,
+              initial_temperatures=[0.4, 1.6])
+    fine = simulate(mix, WhiteNoise(1e-9), step=0.05, samples=0.05, **kw)
+    coarse = simulate(mix, WhiteNoise(1e-9), step=2.0, samples=2.0, **kw)
+    # the coarse steps' ends from their midpoints (the first starts at t = 0)
+    ends = [0.0]
+    for mid in coarse.time:
+        ends.append(2 * mid - ends[-1])
+    for s in range(2):
+        for k, (lo, hi) in enumerate(zip(ends[:-1], ends[1:])):
+            t = np.linspace(lo, hi, 201)
+            ref = np.interp(t, fine.time, fine.temperature_series[:, s]).mean()
+            if hi <= fine.time[-1]:
+                assert abs(coarse.temperature_series[k, s] - ref) < 0.03
+    assert coarse.temperature_series[0, 0] < 0.7  # the first step is mid-relaxation
