@@ -427,17 +427,16 @@ def _classify(src, start, mass, com, scale, tref, cedges, edge2, cls_n, cls_of, 
 
 @njit(cache=True)
 def _scatter(src, dst, start, com, scale, cls_n, cls_of, cls_start, cls_b, cfill, e2, e4,
-             hist, hscale, dtag):
+             hist, hscale, binned, dtag):
     """Write x = (src - com) * scale to ``dst`` sorted by class within each species
     (stable counting sort on cls_of), with the class starts, the exact class
     bounds (max |x| of the members) and the moments sum |x|^2, sum |x|^4.
-    With hscale[0] > 0, every component x of species s also counts in
+    If ``binned``, every component x of species s also counts in
     hist[s, floor(x hscale[s]) + B/2] (B bins; those outside are dropped)."""
     dim = len(dtag)
     nk = cls_n.shape[1]
     nbins = hist.shape[1]
     half = nbins // 2
-    binned = hscale[0] > 0.0
     for s in range(start.shape[0] - 1):
         hs = hscale[s]
         pos = start[s]
@@ -632,9 +631,8 @@ def run_steps(v, layout, start, mass, rng, temps, tref, clock, counts, tally, hi
     else:
         # a fresh state: sort into classes first
         _classify(v, start, mass, com, 1.0, tref, cedges, edge2, cls_n, cls_of, e2, dtag)
-        hscale[0] = 0.0
         _scatter(v, scratch, start, com, 1.0, cls_n, cls_of, cls_start, cls_b, cfill, e2, e4,
-                 hist, hscale, dtag)
+                 hist, hscale, False, dtag)
         cur = scratch
         alt = v
         in_scratch = True
@@ -724,8 +722,8 @@ def run_steps(v, layout, start, mass, rng, temps, tref, clock, counts, tally, hi
                     k_ = ((wc >> _U32) * n_slot) >> _U32
                     keep = _U0 - np.uint64((wc & _M32) < slot_t[k_])
                     e_ = (slot_e[k_] & keep) | (slot_a[k_] & ~keep)
-                    n_m_ = ent_n[e_]
-                    pw_ = ent_lo[e_] + (((wb >> _U32) * n_m_) >> _U32)
+                    # (entries of empty classes have weight 0: never drawn)
+                    pw_ = ent_lo[e_] + (((wb >> _U32) * ent_n[e_]) >> _U32)
                     pu_ = ent_u0[e_] + (((wb & _M32) * ent_nu[e_]) >> _U32)
                     pu_ += ent_same[e_] & np.uint64(pu_ >= pw_)
                     mu_ = _U0
@@ -733,8 +731,7 @@ def run_steps(v, layout, start, mass, rng, temps, tref, clock, counts, tally, hi
                         mu_ += np.uint64(pu_ >= ent_ub[e_, np.uint64(mm)])
                     first_ = ent_first[e_] != _U0
                     ring_p[sl] = pw_ if first_ else pu_
-                    # an empty class (only through rounding): q = p, so g = 0 rejects
-                    ring_q[sl] = (pu_ if first_ else pw_) if n_m_ > _U0 else ring_p[sl]
+                    ring_q[sl] = pu_ if first_ else pw_
                     # the pair's bound from the fixed tables; type and classes packed
                     ring_b[sl] = ent_bw[e_] + cls_b[ent_us[e_], mu_]
                     ring_kmm[sl] = (ent_k[e_] << _U32) | ((ent_m[e_] if first_ else mu_) << _U16) \
@@ -1017,12 +1014,12 @@ def run_steps(v, layout, start, mass, rng, temps, tref, clock, counts, tally, hi
         # the velocity histogram, every hist_every steps after the burn-in,
         # binned by the scatter in units of v0 from these sums
         gstep = step0 + r
-        hscale[0] = 0.0
-        if gstep >= hist_from and (gstep - hist_from) % hist_every == 0:
+        binned = gstep >= hist_from and (gstep - hist_from) % hist_every == 0
+        if binned:
             for s in range(ns):
                 hscale[s] = nbins / (2.0 * hwidth * math.sqrt(2.0 * e2[s] / (dim * ncount[s])))
         _scatter(cur, alt, start, com, scale, cls_n, cls_of, cls_start, cls_b, cfill, e2, e4,
-                 hist, hscale, dtag)
+                 hist, hscale, binned, dtag)
         tmp_arr = cur
         cur = alt
         alt = tmp_arr
