@@ -11,7 +11,8 @@ docs/dsmc.md for the algorithm and its measured performance.
 """
 
 from granmix.dsmc.engine import Replica
-from granmix.dsmc.run import DEFAULT_BURN_IN, DEFAULT_STEP, DSMCResult, default_step, simulate
+from granmix.dsmc.run import (DEFAULT_BURN_IN, DEFAULT_STEP, WHITE_NOISE_LOSS_PER_STEP, DSMCResult,
+                              default_step, simulate)
 
 __all__ = ["simulate", "DSMCResult", "Replica", "DEFAULT_BURN_IN", "DEFAULT_STEP",
-           "default_step"]
+           "WHITE_NOISE_LOSS_PER_STEP", "default_step"]

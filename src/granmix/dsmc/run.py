@@ -17,9 +17,11 @@ from granmix.atomic import atomic_write_bytes
 from granmix.dsmc import estimators as E
 from granmix.dsmc import kernels as K
 from granmix.dsmc.engine import HIST_BINS, HIST_WIDTH, Config, Replica
+from granmix.heating import WhiteNoise
 from granmix.mixture import Mixture, ParameterError
 
-__all__ = ["simulate", "DSMCResult", "DEFAULT_BURN_IN", "DEFAULT_STEP", "default_step",
+__all__ = ["simulate", "DSMCResult", "DEFAULT_BURN_IN", "DEFAULT_STEP",
+           "WHITE_NOISE_LOSS_PER_STEP", "default_step",
            "replica_checkpoint_path"]
 
 log = logging.getLogger("granmix.dsmc")
@@ -27,29 +29,29 @@ log = logging.getLogger("granmix.dsmc")
 #: burn-in (collisions per particle) when ``burn_in=None``
 DEFAULT_BURN_IN = 50.0
 #: collisions per particle between two sweeps (heating, classes, record) when
-#: ``step=None``: "other" for the heatings without splitting error; for white
-#: noise (an O(step^2) splitting error, docs/dsmc.md) "white-noise" / (1 - alpha^2)
-#: with alpha the smallest restitution, at most "other": the bias follows the
-#: fraction of the energy that one step dissipates and the noise puts back
-DEFAULT_STEP = {"white-noise": 0.2, "other": 2.0}
+#: ``step=None``, for the heatings without splitting error; also the largest
+#: default white-noise step
+DEFAULT_STEP = 2.0
+#: white noise (an O(step^2) splitting error, docs/dsmc.md): the default step
+#: is WHITE_NOISE_LOSS_PER_STEP / (1 - alpha^2), alpha the smallest
+#: restitution: the bias follows the fraction of the energy that one step
+#: dissipates and the noise puts back
+WHITE_NOISE_LOSS_PER_STEP = 0.2
+#: wall seconds a kernel call aims at (progress and checkpoint granularity)
+_CHUNK_SECONDS = 0.25
 
 
 def default_step(mixture: Mixture, heating) -> float:
-    """The ``step`` that :func:`simulate` takes when none is given (DEFAULT_STEP).
+    """The ``step`` that :func:`simulate` takes when none is given.
 
-    White noise: 0.2 / (1 - alpha^2), alpha the smallest restitution of the
-    mixture (1.05 at alpha = 0.9, 0.27 at alpha = 0.5), at most 2; otherwise 2.
+    White noise: WHITE_NOISE_LOSS_PER_STEP / (1 - alpha^2) = 0.2 / (1 - alpha^2),
+    alpha the smallest restitution of the mixture (1.05 at alpha = 0.9, 0.27 at
+    alpha = 0.5), at most DEFAULT_STEP = 2; otherwise DEFAULT_STEP.
     """
-    from granmix.heating import WhiteNoise
-    other = DEFAULT_STEP["other"]
     if not isinstance(heating, WhiteNoise):
-        return other
+        return DEFAULT_STEP
     loss = float(np.max(1.0 - np.asarray(mixture.restitution, dtype=float) ** 2))
-    if loss <= DEFAULT_STEP["white-noise"] / other:
-        return other
-    return DEFAULT_STEP["white-noise"] / loss
-#: wall seconds a kernel call aims at (progress and checkpoint granularity)
-_CHUNK_SECONDS = 0.25
+    return DEFAULT_STEP if loss <= 0.0 else min(DEFAULT_STEP, WHITE_NOISE_LOSS_PER_STEP / loss)
 
 
 @dataclass(frozen=True)
@@ -373,6 +375,11 @@ def _run_parallel(cfgs, paths, interval, resume, report_for):
     return [results[k] for k in range(len(cfgs))], messages, resumed
 
 
+def _step_lengths(rec_t):
+    """Length of each step from the record times (the steps' ends, from t = 0)."""
+    return np.diff(np.concatenate([[0.0], rec_t]))
+
+
 def _combine(mixture, heating, summaries, cfg, seed, particles, workers, messages,
              resumed, elapsed) -> DSMCResult:
     d = mixture.dim
@@ -390,8 +397,7 @@ def _combine(mixture, heating, summaries, cfg, seed, particles, workers, message
         T = s["rec_T"][n_burn:]
         q = s["rec_q"][n_burn:]
         a2 = E.kurtosis_from_q(q, d)
-        t = s["rec_t"]
-        dts = np.diff(np.concatenate([[0.0], t]))[n_burn:]
+        dts = _step_lengths(s["rec_t"])[n_burn:]
         bT.append(E.batch_values(T))
         bq.append(E.batch_values(a2))
         blns.append(E.batch_values(s["rec_lns"][n_burn:]))
@@ -447,7 +453,7 @@ def _combine(mixture, heating, summaries, cfg, seed, particles, workers, message
     series_t = s0["rec_t"]
     if s0["mode"] == K.MODE_WHITE_NOISE:
         # the white-noise records are averages over their steps
-        series_t = series_t - 0.5 * np.diff(np.concatenate([[0.0], series_t]))
+        series_t = series_t - 0.5 * _step_lengths(series_t)
     edges = np.linspace(-HIST_WIDTH, HIST_WIDTH, HIST_BINS + 1)
     width = edges[1] - edges[0]
     tot = hist.sum(axis=1, keepdims=True)
