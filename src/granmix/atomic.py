@@ -1,44 +1,214 @@
-"""Atomic file writes: a reader sees the old file or the new one, never a torn one.
+"""The one file writer of granmix: atomic, through symlinks, with the user's umask.
 
-The data go to a temporary file in the target's folder, are flushed to disk
-(fsync), and the temporary file is renamed over the target (os.replace).
+Every file granmix writes (CSV tables, reports, figures' data, netCDF,
+checkpoints, store and cache records) goes through :func:`atomic_path`:
+
+* The data go to a temporary file in the target's folder, are flushed to disk
+  (fsync), and the temporary file is renamed over the target (os.replace): a
+  reader sees the old file or the new one, never a torn one.
+* A symlink is followed: the file it points to is replaced, the link stays.
+* A character device or a FIFO (``/dev/null``, ``/dev/stdout``, a named pipe)
+  is written to directly (no temporary file, no rename: it stays what it is);
+  a block device, a socket or a folder is refused.
+* The new file gets the mode of the file it replaces, or ``0o666`` less the
+  umask for a new file (as ``open`` would give it).
+* ``overwrite``: a callable that says whether an existing regular file may be
+  replaced (for example: whether granmix wrote it); a file it refuses is left
+  untouched and :class:`~granmix.errors.OutputError` says ``--force``.
+* Any OS failure (read-only or full file system, a path under a regular file,
+  no permission) is one :class:`~granmix.errors.OutputError` naming the
+  parameter, and the target is untouched.
+
+:func:`check_writable` makes the same checks, and a trial write, before a
+long computation starts.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
+import shutil
+import stat
 import tempfile
 from pathlib import Path
 
-__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text"]
+from granmix.errors import OutputError
+
+__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text", "check_writable",
+           "resolve_target", "current_umask", "is_ours_prefix"]
+
+
+def current_umask() -> int:
+    """The process's umask (read without changing it where /proc allows)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)  # pragma: no cover - no /proc
+    os.umask(mask)  # pragma: no cover
+    return mask  # pragma: no cover
+
+
+def resolve_target(path, param: str = "out") -> tuple[Path, str]:
+    """The file ``path`` names after following symlinks, and what it is.
+
+    Returns ``(target, kind)`` with kind ``"absent"``, ``"file"`` or
+    ``"stream"`` (a character device or a FIFO, written to directly); raises
+    :class:`OutputError` for a folder, a block device or a socket.
+    """
+    target = Path(os.path.realpath(os.fspath(path)))
+    try:
+        st = os.stat(target)
+    except FileNotFoundError:
+        return target, "absent"
+    except NotADirectoryError:
+        raise OutputError(param, f"cannot write {path}: a part of the path is a file, "
+                                 "not a folder") from None
+    except OSError as exc:
+        raise OutputError(param, f"cannot write {path}: {exc.strerror}") from None
+    mode = st.st_mode
+    if stat.S_ISREG(mode):
+        return target, "file"
+    if stat.S_ISCHR(mode) or stat.S_ISFIFO(mode):
+        return target, "stream"
+    what = ("a folder" if stat.S_ISDIR(mode) else "a block device" if stat.S_ISBLK(mode)
+            else "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+    raise OutputError(param, f"{path} is {what}; give the path of a file")
+
+
+def _fail(param, path, exc: OSError) -> OutputError:
+    reason = {errno.EROFS: "the file system is read-only",
+              errno.ENOSPC: "no space left on the device",
+              errno.EDQUOT: "disk quota exceeded",
+              errno.EACCES: "permission denied",
+              errno.EPERM: "operation not permitted",
+              errno.ENOTDIR: "a part of the path is a file, not a folder",
+              errno.ENXIO: "nothing reads from this FIFO"}.get(exc.errno, exc.strerror or str(exc))
+    return OutputError(param, f"cannot write {path}: {reason}")
+
+
+def _stream_write(tmp: str, target: Path):
+    # O_NONBLOCK: a FIFO nobody reads fails at once (ENXIO) instead of hanging
+    fd = os.open(target, os.O_WRONLY | os.O_NONBLOCK)
+    try:
+        os.set_blocking(fd, True)
+        with open(tmp, "rb") as src, os.fdopen(fd, "wb", closefd=False) as dst:
+            shutil.copyfileobj(src, dst)
+    finally:
+        os.close(fd)
 
 
 @contextlib.contextmanager
-def atomic_path(path):
-    """Yield a temporary path next to ``path``; on success it is fsynced and renamed
-    over ``path``, on any error removed (``path`` is then untouched)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
+def atomic_path(path, *, param: str = "out", overwrite=None, force: bool = False):
+    """Yield a temporary path; on success its contents become ``path``.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write (a symlink is followed to its target).
+    param : str
+        The parameter named in errors (``"out"``, ``"checkpoint"``, ...).
+    overwrite : callable(Path) -> bool, optional
+        Whether an existing regular file may be replaced (None: always).
+    force : bool
+        Replace an existing file even where ``overwrite`` says no.
+
+    Raises
+    ------
+    OutputError
+        The target may not or cannot be written; it is then untouched.  An
+        exception of the caller's code in the ``with`` block propagates as it
+        is, and the target is untouched too.
+    """
+    target, kind = resolve_target(path, param)
+    if kind == "file" and overwrite is not None and not force and not overwrite(target):
+        raise OutputError(param, f"{path} exists and was not written by granmix; use --force "
+                                 "to replace it, or choose another file")
+    folder = Path(tempfile.gettempdir()) if kind == "stream" else target.parent
+    try:
+        if kind != "stream":
+            folder.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+        os.close(fd)
+    except OSError as exc:
+        raise _fail(param, path, exc) from None
     try:
         yield tmp
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        try:
+            if kind == "stream":
+                _stream_write(tmp, target)
+                os.unlink(tmp)
+                return
+            mode = (stat.S_IMODE(os.stat(target).st_mode) if kind == "file"
+                    else 0o666 & ~current_umask())
+            os.chmod(tmp, mode)
+            with open(tmp, "rb+") as fh:
+                os.fsync(fh.fileno())
+            os.replace(tmp, target)
+        except OSError as exc:
+            raise _fail(param, path, exc) from None
     except BaseException:
-        with contextlib.suppress(FileNotFoundError):
+        with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
 
 
-def atomic_write_bytes(path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (creating parent folders)."""
-    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-        fh.write(data)
+def atomic_write_bytes(path, data: bytes, **options) -> None:
+    """Write ``data`` to ``path`` atomically (options as :func:`atomic_path`)."""
+    with atomic_path(path, **options) as tmp:
+        try:
+            with open(tmp, "wb") as fh:
+                fh.write(data)
+        except OSError as exc:
+            raise _fail(options.get("param", "out"), path, exc) from None
 
 
-def atomic_write_text(path, text: str, encoding: str = "utf-8") -> None:
-    """Write ``text`` to ``path`` atomically."""
-    atomic_write_bytes(path, text.encode(encoding))
+def atomic_write_text(path, text: str, encoding: str = "utf-8", **options) -> None:
+    """Write ``text`` to ``path`` atomically (options as :func:`atomic_path`)."""
+    atomic_write_bytes(path, text.encode(encoding), **options)
+
+
+def check_writable(path, *, param: str = "out", overwrite=None, force: bool = False) -> None:
+    """Check, before computing, that :func:`atomic_path` will be able to write ``path``.
+
+    Makes the same checks (symlinks, devices, ``overwrite``) and writes and
+    deletes a trial file of one 4 KiB block next to the target, so that a
+    read-only or full file system is found now rather than after the work.
+    """
+    target, kind = resolve_target(path, param)
+    if kind == "stream":
+        return
+    if kind == "file" and overwrite is not None and not force and not overwrite(target):
+        raise OutputError(param, f"{path} exists and was not written by granmix; use --force "
+                                 "to replace it, or choose another file")
+    tmp = None
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".probe",
+                                   dir=target.parent)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(b"\0" * 4096)
+            fh.flush()
+            os.fsync(fh.fileno())
+    except OSError as exc:
+        raise _fail(param, path, exc) from None
+    finally:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+
+
+def is_ours_prefix(*prefixes: bytes):
+    """An ``overwrite`` test: the existing file is empty or starts with one of ``prefixes``."""
+    def test(target: Path) -> bool:
+        try:
+            with open(target, "rb") as fh:
+                head = fh.read(max(len(p) for p in prefixes))
+        except OSError:
+            return False
+        return head == b"" or any(head.startswith(p) for p in prefixes)
+    return test

@@ -18,18 +18,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from granmix import correlation as _correlation
+from granmix.errors import ParameterError
 
 __all__ = ["Mixture", "ParameterError", "restitution_matrix", "sphere_volume",
            "close_packing"]
 
 
-class ParameterError(ValueError):
-    """A parameter is outside its allowed range; the message names it."""
-
-
 def sphere_volume(dim: int) -> float:
     """Volume of the unit-diameter ball in ``dim`` dimensions, pi^(d/2)/Gamma(d/2+1)/2^d."""
-    return math.pi ** (dim / 2) / math.gamma(dim / 2 + 1) / 2.0**dim
+    # through logarithms: Gamma(d/2 + 1) overflows a float beyond d = 340
+    return math.exp(0.5 * dim * math.log(math.pi) - math.lgamma(dim / 2 + 1)
+                    - dim * math.log(2.0))
 
 
 def close_packing(dim: int) -> float:
@@ -46,7 +45,8 @@ def close_packing(dim: int) -> float:
     if dim == 3:
         return math.pi / (3.0 * math.sqrt(2.0))
     # D_d lattice: packing radius 1/sqrt(2), covolume 2
-    return sphere_volume(dim) * 2.0**dim * (1.0 / math.sqrt(2.0)) ** dim / 2.0
+    return math.exp(0.5 * dim * math.log(math.pi) - math.lgamma(dim / 2 + 1)
+                    - 0.5 * dim * math.log(2.0) - math.log(2.0))
 
 
 def restitution_matrix(value, n_species: int) -> np.ndarray:

@@ -224,21 +224,19 @@ class Grid:
 
     def blame(self, exc: ParameterError):
         """Turn a ParameterError of the library into a spec error at the right line."""
-        text = str(exc)
-        param, sep, rest = text.partition(":")
-        if not sep:
-            return self.spec.error("spec", text)
-        candidates = list(_BLAME.get(param.strip(), ()))
+        param, rest = exc.param, exc.reason
+        if not param:
+            return self.spec.error("spec", rest)
+        candidates = list(_BLAME.get(param, ()))
         keys = list(self.spec.origins)
-        if param.strip() in ("mass", "diameter", "density"):
-            candidates += [k for k in keys if k.startswith(param.strip())]
-        if param.strip() == "alpha":
+        if param in ("mass", "diameter", "density"):
+            candidates += [k for k in keys if k.startswith(param)]
+        if param == "alpha":
             candidates += [k for k in keys if _PAIR.match(k)]
         for key in candidates:
             if key in self.spec.origins:
-                return self.spec.error(key, f"{param.strip()}:{rest}" if key != param.strip()
-                                       else rest.strip())
-        return self.spec.error(param.strip(), rest.strip(), path=("mixture",))
+                return self.spec.error(key, f"{param}: {rest}" if key != param else rest)
+        return self.spec.error(param, rest, path=("mixture",))
 
     def validate(self) -> None:
         """Build every point's mixture and heating (raises a located SpecError)."""

@@ -38,14 +38,10 @@ import numpy as np
 
 from granmix import correlation as _correlation
 from granmix.heating import HEATINGS
-from granmix.mixture import ParameterError
+from granmix.errors import ParameterError, SpecError
 
 __all__ = ["SpecError", "SweepSpec", "Axis", "DSMCSettings", "load_spec", "parse_spec",
            "MIXTURE_KEYS", "HEATING_KEYS", "AXIS_KEYS"]
-
-
-class SpecError(ParameterError):
-    """A sweep spec is invalid; the message names the file, line and parameter."""
 
 
 # ------------------------------------------------------------------ keys
@@ -253,7 +249,7 @@ def _n_species(fixed) -> int:
 def _error(source, text, path, param, message) -> SpecError:
     line = find_line(text, tuple(path)) if path else None
     where = f"{source}:{line}" if line else f"{source}"
-    return SpecError(f"{where}: {param}: {message}")
+    return SpecError(param, message, where=where)
 
 
 def _canonical(data) -> str:
@@ -265,9 +261,14 @@ def load_spec(path) -> SweepSpec:
     """Read and check the spec file at ``path``."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")
     except OSError as exc:
-        raise SpecError(f"{path}: spec: cannot read the file ({exc.strerror or exc})") from None
+        raise SpecError("spec", f"cannot read the file ({exc.strerror or exc})",
+                        where=str(path)) from None
+    except UnicodeDecodeError as exc:
+        raise SpecError("spec", f"not UTF-8 text (byte {exc.start}: "
+                        f"{exc.object[exc.start:exc.start + 1]!r}); save the file as UTF-8",
+                        where=str(path)) from None
     return parse_spec(text, source=str(path))
 
 
@@ -279,8 +280,8 @@ def parse_spec(text: str, source: str = "<spec>") -> SweepSpec:
         msg = str(exc)
         m = re.search(r"\(at line (\d+), column \d+\)", msg)
         where = f"{source}:{m.group(1)}" if m else source
-        raise SpecError(f"{where}: spec: invalid TOML: {re.sub(r' ?[(]at line.*[)]', '', msg)}") \
-            from None
+        raise SpecError("spec", f"invalid TOML: {re.sub(r' ?[(]at line.*[)]', '', msg)}",
+                        where=where) from None
     return _Checker(text, source, data).run()
 
 

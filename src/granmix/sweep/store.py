@@ -27,13 +27,9 @@ from pathlib import Path
 import numpy as np
 
 from granmix.atomic import atomic_write_bytes, atomic_write_text
-from granmix.mixture import ParameterError
+from granmix.errors import StoreError
 
 __all__ = ["PointStore", "StoreError", "store_path"]
-
-
-class StoreError(ParameterError):
-    """The output belongs to another spec, or another run holds it."""
 
 
 def store_path(out) -> Path:

@@ -30,7 +30,8 @@ __all__ = ["balance_constant", "pair_weight", "energy_loss", "loss_coefficients"
 
 def balance_constant(dim: int) -> float:
     """K_d = pi^((d-1)/2) / (d Gamma(d/2)), the prefactor of eq:T1T2."""
-    return math.pi ** ((dim - 1) / 2) / (dim * math.gamma(dim / 2))
+    # through logarithms: Gamma(d/2) overflows a float beyond d = 342
+    return math.exp(0.5 * (dim - 1) * math.log(math.pi) - math.log(dim) - math.lgamma(dim / 2))
 
 
 def beta3(dim: int) -> float:

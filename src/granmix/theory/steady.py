@@ -60,7 +60,8 @@ class SteadyState:
     temperatures : (..., N) species temperatures T_i [energy].  For free
         cooling, at the mixture temperature of the heating; infinite where no
         steady state exists (nothing dissipates the injected energy).
-    temperature_ratio : (...) gamma = T1/T2 (first two species; 1 for a single species).
+    temperature_ratio : (...) gamma = T1/T2 (first two species; 1 for a single species);
+        NaN where ``success`` is False (``message`` says why).
     cooling_rates : (..., N) collisional cooling rates zeta_i = L_i/T_i [1/time]
         at those temperatures (all equal in free cooling: the common zeta).
     success : (...) bool, whether a unique physical steady state was found.
@@ -85,9 +86,11 @@ class SteadyState:
         """Energy-weighted mean cooling rate sum_i n_i L_i / sum_i n_i T_i [1/time]:
         the common zeta of the homogeneous cooling state."""
         n = self.mixture.density
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return (np.sum(n * self.cooling_rates * self.temperatures, axis=-1)
-                    / np.sum(n * self.temperatures, axis=-1))
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            # temperatures relative to the largest, so that no product overflows
+            T = self.temperatures / np.max(self.temperatures, axis=-1, keepdims=True)
+            return (np.sum(n * self.cooling_rates * T, axis=-1)
+                    / np.sum(n * T, axis=-1))
 
     @property
     def mixture_temperature(self):
@@ -210,26 +213,38 @@ def _solve_bracket(mixture: Mixture, heating, *, xtol=1e-14) -> SteadyState:
     shape = mixture.batch_shape
     size = int(np.prod(shape))
     kind = _binary_equation(heating)
-    weight = np.broadcast_to(pair_weight(mixture, _partner_density(mixture, heating)),
-                             shape + (2, 2)).reshape(size, 2, 2)
+    with np.errstate(over="ignore", invalid="ignore"):
+        weight = np.broadcast_to(pair_weight(mixture, _partner_density(mixture, heating)),
+                                 shape + (2, 2)).reshape(size, 2, 2)
     mass = np.broadcast_to(mixture.mass, shape + (2,)).reshape(size, 2)
     alpha = np.broadcast_to(mixture.restitution, shape + (2, 2)).reshape(size, 2, 2)
+    # scaled units, so that every representable input stays representable:
+    # masses in units of the heaviest (c), pair weights in units of the largest
+    # (k); gamma does not change, and L_i(T; m, w) = c k L'_i(T/c; m/c, w/k)
+    log_c = np.log(mass.max(axis=-1))
+    mass_n = mass / mass.max(axis=-1, keepdims=True)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        wmax = weight.max(axis=(-1, -2))
+        weight_ok = np.isfinite(wmax) & (wmax > 0)
+        log_k = np.where(weight_ok, np.log(np.where(weight_ok, wmax, 1.0)), np.nan)
+        weight_n = weight / np.where(weight_ok, wmax, 1.0)[:, None, None]
     if kind == "forced":
-        power = np.broadcast_to(heating.energy_input(mixture), shape + (2,)).reshape(size, 2)
+        power_n, log_p = _scaled_power(heating, mixture, mass, shape, size)
     else:
-        power = np.zeros((size, 2))
+        power_n, log_p = np.zeros((size, 2)), np.zeros(size)
     if isinstance(heating, ElasticBath):
         solved = 1 - heating.bath
     elif isinstance(heating, Tracer):
         solved = heating.tracer
     else:
         solved = 0
-    a, b = loss_coefficients(mass, weight, alpha)
+    a, b = loss_coefficients(mass_n, weight_n, alpha)
     args = (a[:, 0, 0], a[:, 0, 1], a[:, 1, 0], a[:, 1, 1], b[:, 0, 1], b[:, 1, 0],
-            1.0 / mass[:, 0], 1.0 / mass[:, 1], power[:, 0], power[:, 1])
+            1.0 / mass_n[:, 0], 1.0 / mass_n[:, 1], power_n[:, 0], power_n[:, 1])
 
     # scan for sign changes: brackets, and a check that the root is unique
-    scan = _binary_residual(_SCAN[:, None], *args, kind, solved)  # (n_scan, size)
+    with np.errstate(over="ignore", invalid="ignore"):
+        scan = _binary_residual(_SCAN[:, None], *args, kind, solved)  # (n_scan, size)
     sign = np.sign(scan)
     change = sign[:-1] * sign[1:] < 0
     zero = sign == 0
@@ -240,7 +255,7 @@ def _solve_bracket(mixture: Mixture, heating, *, xtol=1e-14) -> SteadyState:
     exact = zero.any(axis=0)
     lo = np.where(exact, _SCAN[np.argmax(zero, axis=0)], lo)
     hi = np.where(exact, lo, hi)
-    ok = n_roots == 1
+    ok = (n_roots == 1) & weight_ok
     u = np.where(exact, lo, np.nan)
     nfev = np.full(size, len(_SCAN))
     nit = np.zeros(size, dtype=int)
@@ -261,35 +276,58 @@ def _solve_bracket(mixture: Mixture, heating, *, xtol=1e-14) -> SteadyState:
                               f"{np.exp(-LOG_RATIO_RANGE):.0e} < T1/T2 < {np.exp(LOG_RATIO_RANGE):.0e}")
     messages[n_roots > 1] = "several steady states: the balance has more than one root"
     messages[(n_roots == 1) & ~ok] = "root refinement did not converge"
+    messages[~weight_ok] = ("no steady state computable: the collision rates (K_d chi_ij "
+                            "sigma_ij^(d-1) n_j) overflow or vanish in floating point")
 
-    T = np.stack([gamma, np.ones_like(gamma)], axis=-1)  # T2 = 1 for now
-    if kind == "forced":
-        loss = energy_loss(mass, T, weight, alpha)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            # L is homogeneous of degree 3/2: T2 = (FT_2 / L_2(gamma, 1))^(2/3), or via species 1
-            ref = np.where(power[:, 1] > 0, 1, 0)
+    T1 = np.stack([gamma, np.ones_like(gamma)], axis=-1)  # T2 = 1, scaled units
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        loss_n = energy_loss(mass_n, T1, weight_n, alpha)
+        if kind == "forced":
+            # L is homogeneous of degree 3/2: c s^(3/2) k L'(gamma, 1) = FT, via species 2
+            # (or 1 where species 2 is not forced)
+            ref = np.where(power_n[:, 1] > 0, 1, 0)
             rows = np.arange(size)
-            scale = (power[rows, ref] / loss[rows, ref]) ** (2.0 / 3.0)
-        # with every populated pair elastic nothing dissipates: no steady state
-        inelastic = np.any((1.0 - alpha**2) * weight > 0, axis=(-1, -2))
-        dissipates = np.isfinite(scale) & (scale > 0) & inelastic
-        scale = np.where(dissipates, scale, np.inf)
-        messages[ok & ~dissipates] = ("no steady state: nothing dissipates the injected energy "
-                                      "(temperatures grow without bound)")
-        ok &= dissipates
-    elif kind == "cooling":
-        x = np.broadcast_to(mixture.number_fraction, shape + (2,)).reshape(size, 2)
-        scale = heating.temperature / (x[:, 0] * gamma + x[:, 1])
-    else:
-        bath = heating.bath if isinstance(heating, ElasticBath) else 1 - heating.tracer
-        scale = heating.temperature / T[:, bath]
-    with np.errstate(invalid="ignore"):
-        T = T * scale[:, None]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        zeta = energy_loss(mass, T, weight, alpha) / T
+            log_s = (2.0 / 3.0) * (log_p + np.log(power_n[rows, ref]) - log_c - log_k
+                                   - np.log(loss_n[rows, ref]))
+            # with every populated pair elastic nothing dissipates: no steady state
+            inelastic = np.any((1.0 - alpha**2) * weight_n > 0, axis=(-1, -2))
+            dissipates = np.isfinite(log_s) & inelastic
+            messages[ok & ~dissipates] = ("no steady state: nothing dissipates the injected "
+                                          "energy (temperatures grow without bound)")
+            ok &= dissipates
+            log_s = np.where(dissipates, log_s, np.inf)
+            log_scale = log_c + log_s
+        elif kind == "cooling":
+            x = np.broadcast_to(mixture.number_fraction, shape + (2,)).reshape(size, 2)
+            log_scale = np.log(heating.temperature) - np.log(x[:, 0] * gamma + x[:, 1])
+        else:
+            bath = heating.bath if isinstance(heating, ElasticBath) else 1 - heating.tracer
+            log_scale = np.log(heating.temperature) - np.log(T1[:, bath])
+        T = T1 * np.exp(log_scale)[:, None]
+        # zeta_i = L_i/T_i is homogeneous of degree 1/2: k sqrt(T/c) L'(gamma, 1)/(gamma, 1)
+        zeta = (loss_n / T1) * np.exp(log_k + 0.5 * (log_scale - log_c))[:, None]
+    overflow = ok & ~(np.all(np.isfinite(T), axis=-1) & np.all(np.isfinite(zeta), axis=-1)
+                      & np.all(T > 0, axis=-1))
+    if np.any(overflow):
+        messages[overflow] = ("steady state out of floating-point range: T1/T2 is found but "
+                              "the temperatures or cooling rates overflow or underflow; "
+                              "rescale the units")
+        ok &= ~overflow
     return _result(mixture, heating, "bracket", shape, T.reshape(shape + (2,)),
                    zeta.reshape(shape + (2,)), ok.reshape(shape), messages.reshape(shape),
                    nfev.reshape(shape), nit.reshape(shape), ratio=gamma.reshape(shape))
+
+
+def _scaled_power(heating, mixture, mass, shape, size):
+    """FT_i as (FT_i / FT_scale, ln FT_scale), without overflow for a white noise."""
+    if isinstance(heating, WhiteNoise):
+        top = mass.max(axis=-1)
+        return mass / top[:, None], np.log(top) + np.log(heating.strength)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        power = np.broadcast_to(heating.energy_input(mixture), shape + (2,)).reshape(size, 2)
+        top = power.max(axis=-1)
+        good = np.isfinite(top) & (top > 0)
+        return power / np.where(good, top, 1.0)[:, None], np.where(good, np.log(top), np.nan)
 
 
 def _result(mixture, heating, method, shape, T, zeta, ok, messages, nfev, nit, ratio=None):
@@ -297,6 +335,8 @@ def _result(mixture, heating, method, shape, T, zeta, ok, messages, nfev, nit, r
         with np.errstate(invalid="ignore"):
             # one species: gamma = 1 by definition
             ratio = T[..., 0] / T[..., 1] if T.shape[-1] > 1 else np.ones(shape)
+    # no steady state: no ratio (NaN, with the reason in ``message``), never a number
+    ratio = np.where(ok, ratio, np.nan)
     if shape == ():
         ok = bool(ok)
         messages = str(messages)
