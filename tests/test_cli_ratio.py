@@ -46,7 +46,7 @@ def test_three_species_and_dense_and_tracer():
     assert len(json.loads(out.stdout)["temperatures"]) == 3
     out = run("ratio", "--mass", "1", "4", "--alpha", "0.5", "--heating", "tracer", "--json")
     assert json.loads(out.stdout)["temperature_ratio"] == pytest.approx(1.5 / 4.0)
-    out = run("ratio", "--mass", "1", "4", "--alpha", "11=0.5", "--heating", "elastic-bath",
+    out = run("ratio", "--mass", "1", "4", "--alpha", "1", "11=0.5", "--heating", "elastic-bath",
               "--temperature", "2", "--json")
     assert json.loads(out.stdout)["temperatures"][1] == 2.0
 
@@ -66,7 +66,7 @@ def test_table_mode_vectorised(tmp_path):
     assert res.returncode == 0, res.stderr
     with out_csv.open() as fh:
         got = list(csv.DictReader(fh))
-    assert [r["m2"] for r in got] == ["2", "3.6", "5", "1"]
+    assert [float(r["m2"]) for r in got] == [2, 3.6, 5, 1]
     heatings = {"white-noise": WhiteNoise(), "free-cooling": FreeCooling()}
     for row, r in zip(rows[:2], got[:2]):
         m = Mixture.binary(row["m2"], 1, 1, {"11": 0.8, "22": 0.8, "12": row["alpha12"]})
@@ -77,7 +77,8 @@ def test_table_mode_vectorised(tmp_path):
                        packing=0.2)
     assert float(got[2]["temperature_ratio"]) == steady_state(m, WhiteNoise()).temperature_ratio
     assert float(got[3]["temperature_ratio"]) == pytest.approx(1.8 / 2.2)
-    lines = run("ratio", "--table", str(table), "--json").stdout.splitlines()
+    assert run("ratio", "--table", str(table), "--json").returncode == 2  # no --alpha
+    lines = run("ratio", "--table", str(table), "--json", "--alpha", "0.8").stdout.splitlines()
     assert [json.loads(x)["success"] for x in lines] == [True] * 4
 
 
@@ -85,12 +86,16 @@ def test_table_mode_vectorised(tmp_path):
     (["--mass", "1", "-2"], "mass"),
     (["--mass", "1", "2", "--alpha", "1.5"], "alpha"),
     (["--mass", "1", "2", "--alpha", "11=0.5", "13=0.4"], "alpha"),
+    (["--mass", "1", "2", "3", "--alpha", "11=0.8", "22=0.8"], "alpha"),
+    (["--mass", "1", "2", "--alpha", "12=0.8", "21=0.7", "11=1", "22=1"], "alpha"),
+    (["--mass", "1", "2", "--mass", "3", "4", "--alpha", "0.9"], "mass"),
+    (["--mass", "1", "2"], "alpha"),
     (["--mass", "1", "2", "--diameter", "1"], "diameter"),
     (["--mass", "1", "x"], "mass"),
     (["--mass", "1", "2", "--chi", "bmcsl", "--packing", "0.8"], "packing"),
     (["--mass", "1", "2", "--chi", "bmcsl"], "packing"),
-    (["--mass", "1", "2", "--noise", "-1"], "noise"),
-    (["--mass", "1", "2", "--heating", "elastic-bath", "--bath", "3"], "bath"),
+    (["--mass", "1", "2", "--alpha", "0.9", "--noise", "-1"], "noise"),
+    (["--mass", "1", "2", "--alpha", "0.9", "--heating", "elastic-bath", "--bath", "3"], "bath"),
     (["--heating", "sunshine"], "--heating"),
     (["--frobnicate"], "--frobnicate"),
     (["--dim", "0"], "dim"),
@@ -105,7 +110,7 @@ def test_bad_input_one_line_exit_2(args, name):
 def test_bad_table_names_the_line(tmp_path):
     table = tmp_path / "t.csv"
     table.write_text("m2,alpha12\n2,0.9\n3,1.7\n")
-    out = run("ratio", "--table", str(table))
+    out = run("ratio", "--table", str(table), "--alpha", "0.8")
     assert out.returncode == 2 and "line 3" in out.stderr and "alpha" in out.stderr
     table.write_text("m2,alpha_12\n2,0.9\n")
     out = run("ratio", "--table", str(table))

@@ -52,30 +52,59 @@ def close_packing(dim: int) -> float:
 def restitution_matrix(value, n_species: int) -> np.ndarray:
     """Build the symmetric restitution matrix alpha_ij.
 
-    ``value`` may be a scalar (all pairs), an (..., N, N) array, or a mapping
-    of 1-based pair labels to values, e.g. ``{"11": 0.7, "22": 0.9, "12": 0.8}``
-    (pairs not given default to 1, elastic; "21" is the same as "12").
+    ``value`` may be a scalar (all pairs), an array of scalars (one per batch
+    point, any shape whose last axis is not ``n_species``), an (..., N, N)
+    array, or a mapping of 1-based pair labels to values covering every pair,
+    e.g. ``{"11": 0.7, "22": 0.9, "12": 0.8}`` ("21" is the same pair as "12";
+    giving both with different values is refused).  A mapping may give
+    ``"*"``: the value of every pair it does not name.  A pair left without a
+    value, a square matrix of another size and a malformed label are refused
+    (:class:`ParameterError` for ``alpha``).
     """
     if isinstance(value, Mapping):
-        mat = np.ones((n_species, n_species))
+        default = value.get("*")
+        mat = np.full((n_species, n_species), np.nan if default is None else float(default))
+        seen: dict[tuple, tuple] = {}
         for key, val in value.items():
             label = str(key).strip()
+            if label == "*":
+                continue
             if len(label) != 2 or not label.isdigit():
                 raise ParameterError(
-                    f"alpha: pair label {label!r} must be two species digits like '12'")
+                    "alpha", f"pair label {label!r} must be two species digits like '12'")
             i, j = int(label[0]) - 1, int(label[1]) - 1
             if not (0 <= i < n_species and 0 <= j < n_species):
                 raise ParameterError(
-                    f"alpha: pair {label!r} names a species outside 1..{n_species}")
+                    "alpha", f"pair {label!r} names a species outside 1..{n_species}")
+            pair = (min(i, j), max(i, j))
+            if pair in seen and seen[pair][1] != float(val):
+                raise ParameterError(
+                    "alpha", f"pair {seen[pair][0]!r} = {seen[pair][1]:g} and {label!r} = "
+                             f"{float(val):g} give the same pair two values")
+            seen[pair] = (label, float(val))
             mat[i, j] = mat[j, i] = float(val)
+        missing = [f"{i + 1}{j + 1}" for i in range(n_species) for j in range(i, n_species)
+                   if np.isnan(mat[i, j])]
+        if missing:
+            raise ParameterError(
+                "alpha", f"no value for the pair(s) {', '.join(missing)} of {n_species} "
+                         "species; give every pair, or one value for all pairs first "
+                         "(e.g. 0.9 12=0.8)")
         return mat
     arr = np.asarray(value, dtype=float)
-    if arr.ndim == 0 or (arr.ndim >= 1 and arr.shape[-1] != n_species):
-        return np.broadcast_to(arr[..., None, None], arr.shape + (n_species, n_species)).copy()
     if arr.ndim >= 2 and arr.shape[-2:] == (n_species, n_species):
         return arr
+    if arr.ndim >= 2 and arr.shape[-2:] == (1, 1):
+        return np.broadcast_to(arr, arr.shape[:-2] + (n_species, n_species)).copy()
+    if arr.ndim >= 2 and arr.shape[-1] == arr.shape[-2]:
+        raise ParameterError(
+            "alpha", f"a {arr.shape[-2]}x{arr.shape[-1]} matrix for {n_species} species; "
+                     f"give an {n_species}x{n_species} matrix (for a batch of one value per "
+                     "point, give shape (..., 1, 1))")
+    if arr.ndim == 0 or arr.shape[-1] != n_species:
+        return np.broadcast_to(arr[..., None, None], arr.shape + (n_species, n_species)).copy()
     raise ParameterError(
-        f"alpha: expected a scalar or an {n_species}x{n_species} matrix, got shape {arr.shape}")
+        "alpha", f"expected a scalar or an {n_species}x{n_species} matrix, got shape {arr.shape}")
 
 
 def _species_array(name: str, value, n_species: int | None = None) -> np.ndarray:
@@ -136,8 +165,13 @@ class Mixture:
             raise ParameterError(f"dim: must be an integer >= 1, got {dim!r}")
         dim = int(dim)
         alpha = restitution_matrix(restitution, n)
+        _check_batch_shapes(mass=mass.shape[:-1], diameter=diameter.shape[:-1],
+                            density=density.shape[:-1], alpha=alpha.shape[:-2])
         if packing is not None:
             packing = np.asarray(packing, dtype=float)
+            _check_batch_shapes(mass=mass.shape[:-1], diameter=diameter.shape[:-1],
+                                density=density.shape[:-1], alpha=alpha.shape[:-2],
+                                packing=packing.shape)
             if np.any(~np.isfinite(packing)) or np.any(packing <= 0):
                 raise ParameterError(f"packing: must be a finite number > 0, got {_show(packing)}")
             if np.any(density < 0) or np.any(np.sum(density, axis=-1) <= 0):
@@ -174,6 +208,9 @@ class Mixture:
             raise ParameterError("mass, diameter, density: one value per species each")
         if self.restitution.shape[-2:] != (n, n):
             raise ParameterError(f"alpha: must be an {n}x{n} matrix")
+        _check_batch_shapes(mass=self.mass.shape[:-1], diameter=self.diameter.shape[:-1],
+                            density=self.density.shape[:-1],
+                            alpha=self.restitution.shape[:-2])
         if not (isinstance(self.dim, (int, np.integer)) and self.dim >= 1):
             raise ParameterError(f"dim: must be an integer >= 1, got {self.dim!r}")
         if np.any(~np.isfinite(self.mass)) or np.any(self.mass <= 0):
@@ -278,6 +315,21 @@ class Mixture:
             "packing": self.packing.tolist(),
         }
         return out
+
+
+def _check_batch_shapes(**shapes) -> None:
+    """Refuse batch axes that do not broadcast together, naming the parameter."""
+    common = ()
+    first = None
+    for name, shape in shapes.items():
+        try:
+            common = np.broadcast_shapes(common, shape)
+        except ValueError:
+            raise ParameterError(
+                name, f"batch shape {shape} does not broadcast with {first[0]}'s "
+                      f"{first[1]} (batch axes of every parameter must match or be 1)") from None
+        if first is None or len(shape) > len(first[1]):
+            first = (name, shape)
 
 
 def _show(arr) -> str:

@@ -40,22 +40,40 @@ def parse_floats(name: str, text) -> list[float]:
 
 
 def parse_alpha(tokens, n_species: int):
-    """--alpha: one value for all pairs, or pairs '11=0.7 22=0.9 12=0.8'."""
+    """--alpha: one value for all pairs, pairs '11=0.7 22=0.9 12=0.8' (every pair), or one
+    value followed by the pairs that differ from it ('0.9 12=0.8')."""
     if isinstance(tokens, str):
         tokens = tokens.replace(",", " ").split()
     tokens = list(tokens)
     if not tokens:
-        return 1.0
+        raise ParameterError("alpha", "give a value, e.g. --alpha 0.9")
     if len(tokens) == 1 and "=" not in tokens[0]:
         return parse_floats("alpha", tokens)[0]
     pairs = {}
-    for tok in tokens:
+    for number, tok in enumerate(tokens):
         if "=" not in tok:
+            if number == 0:
+                pairs["*"] = parse_floats("alpha", [tok])[0]
+                continue
             raise ParameterError(
-                f"alpha: {tok!r}: give one value for all pairs, or pairs like 11=0.7 12=0.8")
+                "alpha", f"{tok!r}: give one value for all pairs, or pairs like 11=0.7 12=0.8 "
+                         "(a value for the other pairs goes first: 0.9 12=0.8)")
         key, _, val = tok.partition("=")
-        pairs[key.strip()] = parse_floats(f"alpha {key}", [val])[0]
+        key = key.strip()
+        value = parse_floats(f"alpha {key}", [val])[0]
+        if key in pairs and pairs[key] != value:
+            raise ParameterError("alpha", f"pair {key} is given twice ({pairs[key]:g} and "
+                                          f"{value:g})")
+        pairs[key] = value
     return pairs
+
+
+def single_option(name: str, values):
+    """The one value of a per-species option; refuses the option given twice."""
+    if values and len(values) > 1:
+        raise ParameterError(name.lstrip("-"), f"{name} is given {len(values)} times; give all "
+                             f"its values once (e.g. {name} 1 2)")
+    return values
 
 
 def _multi(name, help_text):
@@ -70,7 +88,10 @@ def species_options(func):
         _multi("--mass", "Masses m_i, one per species (default: 1 1)."),
         _multi("--diameter", "Diameters sigma_i, one per species (default: all 1)."),
         _multi("--density", "Number densities n_i (with --packing: the composition only)."),
-        _multi("--alpha", "Restitution: one value for all pairs, or pairs 11=0.7 22=0.9 12=0.8."),
+        _multi("--alpha", "Restitution coefficients alpha_ij (required; no default, 1 "
+                          "would be elastic): one value for all pairs, every pair "
+                          "11=0.7 22=0.9 12=0.8, or a value for all and the pairs that "
+                          "differ: 0.9 12=0.8."),
         click.option("--chi", type=click.Choice(CHI_CHOICES), default="boltzmann",
                      show_default=True, help="Pair correlation at contact chi_ij."),
         click.option("--packing", type=float, default=None,
@@ -98,6 +119,9 @@ def expand_multi(argv_values) -> list[str]:
 
 def mixture_from_options(dim, mass, diameter, density, alpha, chi, packing) -> Mixture:
     """Build the mixture from the raw option values (tuples of strings)."""
+    mass, diameter, density, alpha = (single_option(name, values) for name, values in
+                                      (("--mass", mass), ("--diameter", diameter),
+                                       ("--density", density), ("--alpha", alpha)))
     masses = parse_floats("mass", expand_multi(mass)) if mass else [1.0, 1.0]
     n = len(masses)
     diameters = parse_floats("diameter", expand_multi(diameter)) if diameter else [1.0] * n
@@ -106,9 +130,18 @@ def mixture_from_options(dim, mass, diameter, density, alpha, chi, packing) -> M
         if len(vals) != n:
             raise ParameterError(f"{name}: expected {n} values (one per species, as --mass), "
                                  f"got {len(vals)}")
-    restitution = parse_alpha(expand_multi(alpha), n) if alpha else 1.0
-    return Mixture.create(masses, diameters, densities, restitution, dim=dim,
-                          correlation=chi, packing=packing)
+    restitution = parse_alpha(expand_multi(alpha), n) if alpha else 0.5
+    mixture = Mixture.create(masses, diameters, densities, restitution, dim=dim,
+                             correlation=chi, packing=packing)
+    if not alpha:  # after the other checks, so that their errors come first
+        raise ParameterError("alpha", ALPHA_REQUIRED)
+    return mixture
+
+
+#: the one line for a missing --alpha
+ALPHA_REQUIRED = ("--alpha is required (the restitution coefficient(s), e.g. --alpha 0.9; "
+                  "there is no default: 1 is elastic and has no steady state under most "
+                  "heatings)")
 
 
 def heating_from_options(heating, noise, temperature, bath, tracer, n_species):

@@ -1,0 +1,442 @@
+"""``granmix ratio --table``: a CSV of parameter points in, one row of results per point out.
+
+Reading and writing go through pandas (its C parser and writer); the theory
+runs in one vectorised :func:`~granmix.theory.steady_state` call per group of
+rows that share their dimension, heating and pair-correlation model.
+
+Input columns (any subset, any order; a UTF-8 byte-order mark is accepted):
+
+* per species i = 1..N: ``m<i>`` (mass), ``sigma<i>`` (diameter), ``n<i>``
+  (number density, or the composition with ``packing``);
+* per pair i <= j: ``alpha<ij>`` (``alpha<ji>`` names the same pair; both
+  at once are refused);
+* per point: the entries of :data:`POINT_COLUMNS` (``dim``, ``heating``,
+  ``chi``, ``packing``, ``noise``, ``temperature``, ``bath``, ``tracer``).
+
+N is the largest species number in the header (or of ``--mass``).  A column
+not in the table, and an empty cell, take the command's option (``--mass``,
+``--alpha``, ...; an empty ``packing`` means no packing fraction);
+``--alpha`` has no default, so every pair needs a value or the option.
+
+Refused with the line number, exit status 2: a row with fewer or more cells
+than the header, a cell that is not a number, a duplicated or unknown
+column, a row the mixture or heating refuses.  A row with no steady state is written with NaN results,
+``success`` false and the reason in ``message``; the command then exits 1.
+
+Output columns: the input columns, then :func:`result_columns` (every
+temperature ``T<i>``, every ratio ``ratio<ij>`` = T_i/T_j for i < j (the
+matrix's other half is the inverse), ``temperature_ratio`` = T1/T2, every
+cooling rate ``zeta<i>``, then ``success`` and ``message``.  Each column is
+one entry of a table below.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from granmix.atomic import atomic_path
+from granmix.cli.options import (ALPHA_REQUIRED, CHI_CHOICES, HEATING_CHOICES,
+                                 expand_multi, heating_from_options, parse_alpha, parse_floats)
+from granmix.errors import OutputError, ParameterError
+from granmix.mixture import Mixture
+
+__all__ = ["run_table", "read_table", "POINT_COLUMNS", "SPECIES_COLUMNS", "result_columns"]
+
+#: per-species input columns: prefix -> (Mixture.create argument, CLI option)
+SPECIES_COLUMNS = {"m": ("mass", "--mass"), "sigma": ("diameter", "--diameter"),
+                   "n": ("density", "--density")}
+_SPECIES = re.compile(r"^(m|sigma|n)([1-9][0-9]*)$")
+_PAIR = re.compile(r"^alpha([1-9])([1-9])$")
+
+
+@dataclass(frozen=True)
+class PointColumn:
+    """One per-point input column: how to read a cell and which option it overrides."""
+
+    kind: type          # float, int or str
+    option: str         # the keyword of the command's defaults
+    empty_ok: bool = False  # an empty cell means "not given" (None)
+
+
+#: per-point input columns (one line each)
+POINT_COLUMNS = {
+    "dim": PointColumn(int, "dim"),
+    "heating": PointColumn(str, "heating"),
+    "chi": PointColumn(str, "chi"),
+    "packing": PointColumn(float, "packing", empty_ok=True),
+    "noise": PointColumn(float, "noise"),
+    "temperature": PointColumn(float, "temperature"),
+    "bath": PointColumn(int, "bath"),
+    "tracer": PointColumn(int, "tracer"),
+}
+#: the per-point columns that select a group (one vectorised solve each)
+_GROUP_BY = tuple(POINT_COLUMNS)
+
+
+def result_columns(n: int) -> list[tuple[str, object]]:
+    """Output columns after the inputs: (name, function of (SteadyState, species count))."""
+    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+    cols = [(f"T{i + 1}", lambda r, i=i: r.temperatures[..., i]) for i in range(n)]
+    cols += [(f"ratio{i + 1}{j + 1}", lambda r, i=i, j=j: _ratio(r, i, j)) for i, j in pairs]
+    cols += [("temperature_ratio", lambda r: np.where(r.success, r.temperature_ratio, np.nan))]
+    cols += [(f"zeta{i + 1}", lambda r, i=i: np.where(r.success, r.cooling_rates[..., i],
+                                                       np.nan)) for i in range(n)]
+    return cols
+
+
+def _ratio(res, i, j):
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        value = res.temperatures[..., i] / res.temperatures[..., j]
+    return np.where(res.success, value, np.nan)
+
+
+# ------------------------------------------------------------------ reading
+def _header(path) -> list[str]:
+    try:
+        with open(path, encoding="utf-8-sig", newline="") as fh:
+            first = fh.readline()
+    except OSError as exc:
+        raise ParameterError("table", f"cannot read {path!r}: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise ParameterError("table", f"{path} line 1: not UTF-8 text") from None
+    if not first.strip():
+        raise ParameterError("table", f"{path!r} is empty (a header row is needed)")
+    header = [h.strip() for h in next(csv.reader([first]))]
+    seen = set()
+    for name in header:
+        if name in seen:
+            raise ParameterError("table", f"{path} line 1: column {name!r} appears twice")
+        seen.add(name)
+        if not (name in POINT_COLUMNS or _SPECIES.match(name) or _PAIR.match(name)):
+            raise ParameterError(
+                "table", f"{path} line 1: unknown column {name!r}; allowed: m<i>, sigma<i>, "
+                         f"n<i>, alpha<ij>, {', '.join(POINT_COLUMNS)}")
+    pairs = {}
+    for name in header:
+        m = _PAIR.match(name)
+        if m:
+            key = tuple(sorted((int(m.group(1)), int(m.group(2)))))
+            if key in pairs:
+                raise ParameterError("table", f"{path} line 1: columns {pairs[key]!r} and "
+                                              f"{name!r} name the same pair")
+            pairs[key] = name
+    return header
+
+
+def read_table(path):
+    """The table as (header, frame): ``frame`` has one column per header name (strings for
+    ``heating`` and ``chi``, numbers otherwise) and a ``line`` per row (its line in the
+    file).  Raises :class:`ParameterError` naming the line of the first malformed row."""
+    import pandas as pd
+
+    header = _header(path)
+    width = len(header)
+    names = header + ["__extra__"]
+    numeric = [h for h in header if POINT_COLUMNS.get(h, PointColumn(float, "")).kind is not str]
+    try:
+        frame = pd.read_csv(path, header=None, skiprows=1, names=names, encoding="utf-8",
+                            dtype={h: (str if h not in numeric else "float64") for h in names
+                                   if h != "__extra__"} | {"__extra__": str},
+                            keep_default_na=False, na_values={h: [""] for h in names},
+                            skip_blank_lines=False, skipinitialspace=True, engine="c",
+                            index_col=False)
+    except (ValueError, pd.errors.ParserError) as exc:
+        # a cell is not a number or a row has two or more cells too many: find it
+        raise ParameterError("table", _locate(path, header, exc)) from None
+    except UnicodeDecodeError as exc:
+        raise ParameterError("table", f"{path}: not UTF-8 text ({exc.reason})") from None
+    line = np.arange(2, len(frame) + 2)
+    blank = frame[header].isna().all(axis=1).to_numpy() & frame["__extra__"].isna().to_numpy()
+    extra = frame["__extra__"].notna().to_numpy()
+    if extra.any():
+        k = int(np.argmax(extra))
+        raise ParameterError("table", f"{path} line {line[k]}: more cells than the "
+                                      f"{width} columns of the header")
+    frame = frame.loc[~blank, header]
+    line = line[~blank]
+    last = frame[header[-1]].isna().to_numpy()
+    if last.any():
+        # an empty last cell that may be empty: check that the row has all its cells
+        short = _short_rows(path, set(line[last].tolist()), width)
+        if short:
+            raise ParameterError("table", f"{path} line {short}: {len(header)} columns in the "
+                                          "header, fewer cells in this row")
+    frame = frame.reset_index(drop=True)
+    frame["line"] = line
+    return header, frame
+
+
+def _short_rows(path, lines: set, width: int):
+    """The first of ``lines`` (line numbers) with fewer than ``width`` cells, or None."""
+    with open(path, encoding="utf-8-sig", newline="") as fh:
+        for number, row in enumerate(csv.reader(fh), start=1):
+            if number in lines and len(row) < width:
+                return number
+    return None
+
+
+def _locate(path, header, exc) -> str:
+    """The first malformed row, found by the csv module (the error path only)."""
+    numeric = {h for h in header if POINT_COLUMNS.get(h, PointColumn(float, "")).kind
+               is not str}
+    with open(path, encoding="utf-8-sig", newline="") as fh:
+        reader = csv.reader(fh)
+        next(reader)
+        for number, row in enumerate(reader, start=2):
+            if not row:
+                continue
+            if len(row) > len(header):
+                return (f"{path} line {number}: more cells than the {len(header)} columns "
+                        "of the header")
+            for name, cell in zip(header, row):
+                cell = cell.strip()
+                if name in numeric and cell:
+                    try:
+                        float(cell)
+                    except ValueError:
+                        return f"{path} line {number}: {name}: {cell!r} is not a number"
+    return f"{path}: {exc}"
+
+
+# ------------------------------------------------------------------ solving
+def _species_count(header, defaults) -> int:
+    n = 0
+    for name in header:
+        m = _SPECIES.match(name)
+        if m:
+            n = max(n, int(m.group(2)))
+        m = _PAIR.match(name)
+        if m:
+            n = max(n, int(m.group(1)), int(m.group(2)))
+    if defaults.get("mass"):
+        n = max(n, len(parse_floats("mass", expand_multi(defaults["mass"]))))
+    return max(n, 2)
+
+
+def _species_default(option, values, n):
+    if not values:
+        return np.ones(n)
+    parsed = parse_floats(option.lstrip("-"), expand_multi(values))
+    if len(parsed) != n:
+        raise ParameterError(option.lstrip("-"), f"{option} gives {len(parsed)} values, the "
+                             f"table has {n} species (columns m1..m{n}); give {n} values or "
+                             "the missing columns")
+    return np.asarray(parsed)
+
+
+def _inputs(header, frame, defaults, n):
+    """Per-row arrays: mass, diameter, density (rows, N) and alpha (rows, N, N)."""
+    rows = len(frame)
+    arrays = {}
+    for prefix, (arg, option) in SPECIES_COLUMNS.items():
+        default = None
+        out = np.empty((rows, n))
+        for i in range(n):
+            name = f"{prefix}{i + 1}"
+            column = frame[name].to_numpy(dtype=float, copy=True) if name in frame else np.full(rows, np.nan)
+            empty = np.isnan(column)
+            if empty.any():
+                if default is None:
+                    default = _species_default(option, defaults.get(arg), n)
+                column[empty] = default[i]
+            out[:, i] = column
+        arrays[arg] = out
+    alpha = np.empty((rows, n, n))
+    base = None
+    for i in range(n):
+        for j in range(i, n):
+            names = [f"alpha{i + 1}{j + 1}", f"alpha{j + 1}{i + 1}"]
+            name = next((x for x in names if x in frame), None)
+            value = (frame[name].to_numpy(dtype=float, copy=True) if name is not None
+                     else np.full(rows, np.nan))
+            empty = np.isnan(value)
+            if empty.any():
+                if base is None:
+                    if not defaults.get("alpha"):
+                        where = (f"line {frame['line'].iloc[int(np.argmax(empty))]}: an empty "
+                                 f"cell in column {name}" if name is not None
+                                 else f"no column alpha{i + 1}{j + 1}")
+                        raise ParameterError("alpha", f"the table has {where}, and "
+                                             + ALPHA_REQUIRED)
+                    base = Mixture.create(np.ones(n), restitution=parse_alpha(
+                        expand_multi(defaults["alpha"]), n)).restitution
+                value[empty] = base[i, j]
+            alpha[:, i, j] = alpha[:, j, i] = value
+    arrays["alpha"] = alpha
+    return arrays
+
+
+def _point_values(frame, defaults):
+    """Per-point columns as arrays (the option's value where the table has no column)."""
+    rows = len(frame)
+    out = {}
+    for name, col in POINT_COLUMNS.items():
+        if name in frame:
+            values = frame[name].to_numpy().astype(object)
+            empty = frame[name].isna().to_numpy()
+            if not col.empty_ok:
+                values[empty] = defaults.get(col.option)
+            if col.kind is int:
+                values = values.astype(float)
+                bad = ~np.isfinite(values) | (values != np.round(values))
+                if bad.any():
+                    k = int(np.argmax(bad))
+                    raise ParameterError("table", f"line {frame['line'].iloc[k]}: {name}: "
+                                                  f"{values[k]!r} is not an integer")
+        else:
+            values = np.full(rows, defaults.get(col.option), dtype=object)
+        out[name] = values
+    for name, choices in (("heating", HEATING_CHOICES), ("chi", CHI_CHOICES)):
+        bad = ~np.isin(out[name].astype(str), choices)
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise ParameterError("table", f"line {frame['line'].iloc[k]}: {name}: "
+                                          f"{out[name][k]!r} is not one of {', '.join(choices)}")
+    return out
+
+
+def _group_keys(points, rows):
+    """{per-point values: row indices}, one entry per distinct combination."""
+    import pandas as pd
+
+    frame = pd.DataFrame({c: pd.array(points[c], dtype=object) for c in _GROUP_BY})
+    groups = frame.groupby(list(_GROUP_BY), dropna=False, sort=False).indices
+    return {tuple(None if _isnan(v) else v for v in key): idx for key, idx in groups.items()}
+
+
+def _isnan(x) -> bool:
+    return x is None or (isinstance(x, float) and x != x)
+
+
+def _solve_group(key, index, arrays, lines, path):
+    from granmix.theory import steady_state
+
+    spec = dict(zip(_GROUP_BY, key))
+    sub = {k: v[index] for k, v in arrays.items()}
+    packing = spec["packing"]
+
+    def build(rows):
+        return Mixture.create(sub["mass"][rows], sub["diameter"][rows], sub["density"][rows],
+                              sub["alpha"][rows], dim=int(spec["dim"]), correlation=spec["chi"],
+                              packing=None if packing is None else np.full(len(rows), packing))
+
+    everything = np.arange(len(index))
+    try:
+        mixture = build(everything)
+        heat = heating_from_options(spec["heating"], spec["noise"], spec["temperature"],
+                                    int(spec["bath"]), int(spec["tracer"]), arrays["mass"].shape[1])
+    except ParameterError as exc:
+        k = _first_bad(build, everything)
+        raise ParameterError("table", f"{path} line {lines[index[k]]}: "
+                                      f"{_row_error(build, k) or exc}") from None
+    return steady_state(mixture, heat)
+
+
+def _row_error(build, k) -> str:
+    try:
+        build(np.array([k]))
+    except ParameterError as exc:
+        return str(exc)
+    return ""
+
+
+def _first_bad(build, rows) -> int:
+    """Index of the first row that the mixture refuses (bisection: log2(rows) builds)."""
+    lo, hi = 0, len(rows)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        try:
+            build(rows[lo:mid])
+        except ParameterError:
+            hi = mid
+            continue
+        lo = mid
+    return lo
+
+
+def run_table(path, out, as_json, defaults, *, force=False) -> bool:
+    """Solve every row of the table ``path``; write the results to ``out`` (None: stdout).
+
+    Returns whether every row has a steady state.  Raises
+    :class:`ParameterError` (line number included) on a malformed table.
+    """
+    import pandas as pd
+
+    header, frame = read_table(path)
+    n = _species_count(header, defaults)
+    rows = len(frame)
+    arrays = _inputs(header, frame, defaults, n)
+    points = _point_values(frame, defaults)
+    lines = frame["line"].to_numpy()
+    columns = result_columns(n)
+    results = {name: np.full(rows, np.nan) for name, _ in columns}
+    success = np.zeros(rows, dtype=bool)
+    message = np.full(rows, "", dtype=object)
+    for key, index in _group_keys(points, rows).items():
+        index = np.asarray(index)
+        res = _solve_group(key, index, arrays, lines, path)
+        for name, get in columns:
+            results[name][index] = get(res)
+        success[index] = res.success
+        message[index] = res.message
+    table = frame[header].copy()
+    for name, _ in columns:
+        table[name] = results[name]
+    table["success"] = success
+    table["message"] = message
+    _write(table, out, as_json, force)
+    return bool(success.all())
+
+
+def _ours(target) -> bool:
+    """An existing output granmix may replace: empty, or a table with our result columns."""
+    try:
+        with open(target, encoding="utf-8", errors="replace") as fh:
+            first = fh.readline()
+    except OSError:
+        return False
+    return first.strip() == "" or ("success" in first and "message" in first
+                                   and "T1" in first) or first.startswith("{")
+
+
+def _write(table, out, as_json, force):
+    if out is None:
+        import click
+
+        buf = io.StringIO()
+        _dump(table, buf, as_json)
+        click.echo(buf.getvalue(), nl=False)
+        return
+    with atomic_path(out, overwrite=_ours, force=force) as tmp:
+        try:
+            with open(tmp, "w", encoding="utf-8", newline="") as fh:
+                _dump(table, fh, as_json)
+        except OSError as exc:
+            raise OutputError("out", f"cannot write {out}: {exc.strerror}") from None
+
+
+def _dump(table, fh, as_json):
+    if as_json:
+        import json
+
+        for record in table.to_dict("records"):
+            fh.write(json.dumps({k: _plain(v) for k, v in record.items()}) + "\n")
+        return
+    out = table.copy(deep=False)
+    out["success"] = np.where(table["success"].to_numpy(), "true", "false")
+    out.to_csv(fh, index=False, lineterminator="\n", na_rep="nan")
+
+
+def _plain(value):
+    if isinstance(value, (np.bool_, bool)):
+        return bool(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if np.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
