@@ -6,6 +6,13 @@ vectorised call, the time for a loop of brentq over the same points, their
 ratio, and the largest difference between the two (must be < 1e-10).
 
     python benchmarks/theory_bench.py [--points 100000] [--loop-points 100000]
+    python benchmarks/theory_bench.py --table 1000000 [--loop-points 20000]
+
+With ``--table ROWS``: ``granmix ratio --table`` on a CSV of ROWS random
+binary points, run as its own process (wall time and the peak resident
+memory of that whole process, from getrusage), against the brentq loop over
+the same points in this process (extrapolated from --loop-points), with the
+largest difference between the table's gamma and brentq's.
 """
 
 from __future__ import annotations
@@ -46,12 +53,56 @@ def loop(p, count):
     return out
 
 
+def table_bench(rows, loop_points):
+    """granmix ratio --table on ``rows`` points in a child process, against brentq."""
+    import csv
+    import os
+    import resource
+    import subprocess
+    import sys
+    import tempfile
+
+    p = random_points(rows)
+    with tempfile.TemporaryDirectory() as tmp:
+        src, out = os.path.join(tmp, "in.csv"), os.path.join(tmp, "out.csv")
+        with open(src, "w", newline="") as fh:
+            fh.write("m2,sigma2,n2,alpha11,alpha22,alpha12\n")
+            cols = [p[k] for k in ("mass_ratio", "size_ratio", "density_ratio", "a11", "a22",
+                                   "a12")]
+            np.savetxt(fh, np.column_stack(cols), delimiter=",", fmt="%.17g")
+        cmd = [sys.executable, "-m", "granmix", "ratio", "--table", src, "--out", out]
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        t_table = time.perf_counter() - t0
+        peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+        if proc.returncode not in (0, 1):
+            raise SystemExit(proc.stderr)
+        with open(out, newline="") as fh:
+            gamma = np.array([float(r["temperature_ratio"]) for r in csv.DictReader(fh)])
+    count = min(loop_points or 20_000, rows)
+    t0 = time.perf_counter()
+    ref = loop(p, count)
+    t_loop = (time.perf_counter() - t0) * rows / count
+    diff = np.nanmax(np.abs(gamma[:count] - ref))
+    print(f"table rows: {rows}")
+    print(f"granmix ratio --table (whole process, read + solve + write): {t_table:.2f} s, "
+          f"peak RSS {peak:.0f} MB ({np.count_nonzero(np.isfinite(gamma))} rows solved)")
+    print(f"brentq loop over the same points: {t_loop:.2f} s (extrapolated from {count})")
+    print(f"ratio brentq / table: {t_loop / t_table:.1f}x")
+    print(f"max |gamma_table - gamma_brentq|: {diff:.2e} (required < 1e-10)")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--points", type=int, default=100_000)
     parser.add_argument("--loop-points", type=int, default=None,
                         help="points for the brentq loop (default: all)")
+    parser.add_argument("--table", type=int, default=None, metavar="ROWS",
+                        help="benchmark granmix ratio --table on ROWS rows instead")
     args = parser.parse_args()
+    if args.table:
+        table_bench(args.table, args.loop_points)
+        return
     p = random_points(args.points)
     vectorised({k: v[:10] for k, v in p.items()})  # warm-up
     t0 = time.perf_counter()

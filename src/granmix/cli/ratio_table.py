@@ -24,8 +24,8 @@ column, a row the mixture or heating refuses.  A row with no steady state is wri
 ``success`` false and the reason in ``message``; the command then exits 1.
 
 Output columns: the input columns, then :func:`result_columns` (every
-temperature ``T<i>``, every ratio ``ratio<ij>`` = T_i/T_j for i < j (the
-matrix's other half is the inverse), ``temperature_ratio`` = T1/T2, every
+temperature ``T<i>``, ``temperature_ratio`` = T1/T2, ``ratio<ij>`` = T_i/T_j
+for every other pair i < j (the matrix's other half is the inverse), every
 cooling rate ``zeta<i>``, then ``success`` and ``message``.  Each column is
 one entry of a table below.
 """
@@ -82,8 +82,9 @@ def result_columns(n: int) -> list[tuple[str, object]]:
     """Output columns after the inputs: (name, function of (SteadyState, species count))."""
     pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
     cols = [(f"T{i + 1}", lambda r, i=i: r.temperatures[..., i]) for i in range(n)]
-    cols += [(f"ratio{i + 1}{j + 1}", lambda r, i=i, j=j: _ratio(r, i, j)) for i, j in pairs]
     cols += [("temperature_ratio", lambda r: np.where(r.success, r.temperature_ratio, np.nan))]
+    cols += [(f"ratio{i + 1}{j + 1}", lambda r, i=i, j=j: _ratio(r, i, j)) for i, j in pairs
+             if (i, j) != (0, 1)]
     cols += [(f"zeta{i + 1}", lambda r, i=i: np.where(r.success, r.cooling_rates[..., i],
                                                        np.nan)) for i in range(n)]
     return cols
@@ -427,9 +428,27 @@ def _dump(table, fh, as_json):
         for record in table.to_dict("records"):
             fh.write(json.dumps({k: _plain(v) for k, v in record.items()}) + "\n")
         return
-    out = table.copy(deep=False)
-    out["success"] = np.where(table["success"].to_numpy(), "true", "false")
-    out.to_csv(fh, index=False, lineterminator="\n", na_rep="nan")
+    # the header by the csv module, the rows by Arrow's C++ writer: shortest round-trip
+    # numbers, true/false, nan, a quoted text wherever it is text
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    csv.writer(fh, lineterminator="\n").writerow(list(table.columns))
+    arrays = {}
+    for name in table.columns:
+        values = table[name].to_numpy()
+        arrays[name] = pa.array(values.astype(str) if values.dtype == object else values)
+    fh.flush()
+    raw = fh.buffer if hasattr(fh, "buffer") else None
+    data = pa.table(arrays)
+    options = pacsv.WriteOptions(include_header=False, quoting_style="needed")
+    if raw is not None:
+        pacsv.write_csv(data, raw, options)
+        raw.flush()
+    else:
+        sink = pa.BufferOutputStream()
+        pacsv.write_csv(data, sink, options)
+        fh.write(sink.getvalue().to_pybytes().decode("utf-8"))
 
 
 def _plain(value):
