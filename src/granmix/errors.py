@@ -15,7 +15,7 @@ all of them into one line on stderr and exit status 2.
 from __future__ import annotations
 
 __all__ = ["GranmixError", "ParameterError", "SpecError", "StoreError", "OutputError",
-           "RecordWarning"]
+           "NoSteadyStateError", "RecordWarning"]
 
 
 class GranmixError(Exception):
@@ -76,6 +76,10 @@ class StoreError(ParameterError):
 
 class OutputError(ParameterError):
     """An output file cannot or may not be written (read-only, full, not ours, a device)."""
+
+
+class NoSteadyStateError(ParameterError):
+    """The theory proves there is no steady state to compute or simulate (exit status 1)."""
 
 
 class RecordWarning(UserWarning):

@@ -12,7 +12,7 @@ import sys
 import click
 
 from granmix import __version__
-from granmix.mixture import ParameterError
+from granmix.errors import NoSteadyStateError, ParameterError
 
 #: sub-command name -> "module:attribute"
 COMMANDS = {
@@ -84,8 +84,20 @@ def main(argv=None):
     except click.ClickException as exc:
         click.echo(f"Error: {exc.format_message()}", err=True)
         sys.exit(exc.exit_code)
+    except NoSteadyStateError as exc:
+        # a point with no steady state: the reason, exit status 1 (as a failed result)
+        click.echo(f"Error: {exc}", err=True)
+        sys.exit(1)
     except ParameterError as exc:
         click.echo(f"Error: {exc}", err=True)
+        sys.exit(2)
+    except OSError as exc:
+        # a file that cannot be read or written outside the checked paths: one line
+        where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+        click.echo(f"Error: file{where}: {exc.strerror or exc}", err=True)
+        sys.exit(2)
+    except MemoryError:
+        click.echo("Error: out of memory (use a smaller run)", err=True)
         sys.exit(2)
     except click.exceptions.Exit as exc:
         sys.exit(exc.exit_code)

@@ -38,13 +38,15 @@ from granmix.cli.options import (dump_json, heating_from_options, mixture_from_o
               show_default=True, help="Wall seconds between checkpoint writes.")
 @click.option("--resume", is_flag=True,
               help="Continue from --checkpoint (starts afresh if the file does not exist).")
+@click.option("--force", is_flag=True,
+              help="Replace a --checkpoint file that is not a checkpoint of this run.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar, no messages.")
 @click.option("--json", "as_json", is_flag=True, help="JSON output.")
 @click.option("--series/--no-series", default=True, show_default=True,
               help="Include time series and histograms in the JSON output.")
 def dsmc(dim, mass, diameter, density, alpha, chi, packing, heating, noise, temperature, bath,
          tracer, particles, collisions, burn_in, seed, workers, step, kick, samples, checkpoint,
-         checkpoint_interval, resume, quiet, as_json, series):
+         checkpoint_interval, resume, force, quiet, as_json, series):
     """Direct Simulation Monte Carlo of the homogeneous inelastic mixture.
 
     Measures the species temperatures, their ratio T1/T2 with a batch-means
@@ -59,17 +61,19 @@ def dsmc(dim, mass, diameter, density, alpha, chi, packing, heating, noise, temp
     mixture = mixture_from_options(dim, mass, diameter, density, alpha, chi, packing)
     heat = heating_from_options(heating, noise, temperature, bath, tracer, mixture.n_species)
     if resume and checkpoint is None:
-        raise ParameterError("resume: --resume needs --checkpoint FILE")
+        raise ParameterError("resume", "--resume needs --checkpoint FILE")
     kwargs = {}
     if step is not None:
         kwargs["step"] = step
     result = simulate(mixture, heat, particles=particles, collisions=collisions,
                       burn_in=burn_in, seed=seed, workers=workers, checkpoint=checkpoint,
                       checkpoint_interval=checkpoint_interval, resume=resume,
-                      progress=not quiet, samples=samples, kick=kick, **kwargs)
+                      progress=not quiet, samples=samples, kick=kick, force=force, **kwargs)
     if not quiet:
         for msg in result.messages:
             click.echo(msg, err=True)
+    elif not result.success:
+        click.echo(result.message, err=True)
     if as_json:
         payload = result.to_dict()
         if not series:
@@ -82,6 +86,8 @@ def dsmc(dim, mass, diameter, density, alpha, chi, packing, heating, noise, temp
     else:
         click.echo(_readable(mixture, heating, result))
     sys.stdout.flush()
+    if not result.success:
+        sys.exit(1)
 
 
 def _readable(mixture, heating_name, res) -> str:
@@ -102,4 +108,6 @@ def _readable(mixture, heating_name, res) -> str:
                  f"after burn-in), acceptance {res.acceptance:.3f}")
     lines.append(f"wall {res.wall_seconds:.2f} s, {res.collisions_per_second / 1e6:.2f} "
                  "million collisions/s")
+    if not res.success:
+        lines.append(f"warning: {res.message}")
     return "\n".join(lines)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import logging
 import math
 import multiprocessing as mp
@@ -13,7 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from granmix.atomic import atomic_write_bytes
+from granmix.atomic import atomic_write_bytes, check_writable
+from granmix.errors import NoSteadyStateError, OutputError, StoreError
+from granmix.procs import available_cores, available_memory, exit_with_parent
 from granmix.dsmc import estimators as E
 from granmix.dsmc import kernels as K
 from granmix.dsmc.engine import HIST_BINS, HIST_WIDTH, Config, Replica
@@ -84,6 +88,10 @@ class DSMCResult:
     histogram_edges (B+1,), histograms (N, B), gaussian (B,) : density of
         c = v_x/v0_s (all Cartesian components, v0_s = sqrt(2 T_s/m_s)) after
         burn-in, and the Gaussian exp(-c^2)/sqrt(pi) at the bin centres.
+    success, message : whether the run measured a stationary state: False
+        where the temperatures still drift at the end (the first and second
+        halves of the production differ by more than 5 standard errors), and
+        why.  A result with ``success`` False is no steady-state value.
     """
 
     temperature_ratio: float
@@ -117,6 +125,8 @@ class DSMCResult:
     gaussian: np.ndarray
     resumed: bool = False
     messages: tuple = field(default=())
+    success: bool = True
+    message: str = "stationary: the two halves of the production agree"
 
     def to_dict(self) -> dict:
         """JSON-ready dictionary (arrays as lists)."""
@@ -201,13 +211,24 @@ def _run_replica(cfg: Config, checkpoint, checkpoint_interval, resume, report=No
             report(rep.steps_done, rep.n_steps)
         if checkpoint is not None and (time.monotonic() - last_write >= checkpoint_interval
                                        or rep.done):
-            atomic_write_bytes(checkpoint, rep.to_bytes())
+            _write_checkpoint(checkpoint, rep, messages)
             last_write = time.monotonic()
         if ran == 0:
             break
     if checkpoint is not None and rep.done and not Path(checkpoint).exists():
-        atomic_write_bytes(checkpoint, rep.to_bytes())
+        _write_checkpoint(checkpoint, rep, messages)
     return rep, messages, resumed
+
+
+def _write_checkpoint(path, rep, messages):
+    """Write a checkpoint; a failure (disk full, read-only) is a warning, the run goes on."""
+    try:
+        atomic_write_bytes(path, rep.to_bytes(), param="checkpoint")
+    except OutputError as exc:
+        text = f"{exc} (the run goes on without this checkpoint)"
+        if not messages or messages[-1] != text:
+            messages.append(text)
+            log.warning(text)
 
 
 def _summary(rep: Replica) -> dict:
@@ -223,6 +244,7 @@ def _summary(rep: Replica) -> dict:
 
 
 def _worker(cfg, checkpoint, interval, resume, queue):
+    exit_with_parent()
     try:
         def report(done, total):
             queue.put(("progress", cfg.replica, done, total))
@@ -237,7 +259,8 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
              burn_in: float | None = None, seed: int = 1, workers: int = 1,
              checkpoint=None, checkpoint_interval: float = 10.0, resume: bool = False,
              progress: bool = False, samples: float = 1.0, step: float | None = None,
-             initial_temperatures=None, kick: str = "three-point") -> DSMCResult:
+             initial_temperatures=None, kick: str = "three-point",
+             force: bool = False) -> DSMCResult:
     """DSMC of the homogeneous Boltzmann-Enskog equation of ``mixture`` under ``heating``.
 
     Parameters
@@ -270,6 +293,20 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
         xi0^2 dt: "three-point" (-1, 0, +1 times sqrt(3 xi0^2 dt) with
         probabilities 1/6, 2/3, 1/6: the first four moments of the Gaussian, so
         the splitting stays second order; the default, cheaper) or "gaussian".
+    force : replace an existing ``checkpoint`` that is not a checkpoint of this
+        run (by default such a file is refused, and so is a checkpoint another
+        running process holds: each is locked for the run).
+
+    Raises
+    ------
+    ParameterError
+        Bad input, a run that cannot fit in the available memory, a checkpoint
+        that cannot or may not be written (checked before computing).
+    NoSteadyStateError
+        The theory proves there is no steady state (nothing dissipates).
+
+    A checkpoint write that fails during the run (disk full) is a message, not
+    an error: the run goes on and its result is returned.
     """
     if not isinstance(mixture, Mixture):
         raise ParameterError("mixture: expected a granmix Mixture")
@@ -295,9 +332,14 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
                    samples=float(samples), seed=seed, replica=k, initial_temperatures=init,
                    kick=kick)
             for k in range(workers)]
+    _check_steady_state(mixture, heating)
+    _check_memory(mixture, particles, float(collisions) / workers, burn, float(step),
+                  float(samples), workers)
     Replica(cfgs[0])  # validate everything here, before any process starts
     paths = [None if checkpoint is None else replica_checkpoint_path(checkpoint, k, workers)
              for k in range(workers)]
+    locks = [_checkpoint_lock(path, cfg, resume, force) for path, cfg in zip(paths, cfgs)
+             if path is not None]
     show = progress and sys.stderr.isatty()
     bar = None
     if show:
@@ -319,6 +361,10 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
         return report
 
     t_start = time.perf_counter()
+    extra = []
+    if workers > available_cores():
+        extra.append(f"workers: {workers} replicas on {available_cores()} cores run "
+                     "concurrently and slower (the result does not depend on it)")
     try:
         if workers == 1:
             rep, messages, resumed = _run_replica(cfgs[0], paths[0], checkpoint_interval,
@@ -332,9 +378,138 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
     finally:
         if bar is not None:
             bar.close()
+        for lock in locks:
+            lock.close()
     elapsed = time.perf_counter() - t_start
     return _combine(mixture, heating, summaries, cfgs[0], seed, particles, workers,
-                    all_messages, any_resumed, elapsed)
+                    extra + list(all_messages), any_resumed, elapsed)
+
+
+def _check_steady_state(mixture, heating):
+    """Refuse a run where the theory proves there is no steady state to measure."""
+    if heating is None:
+        return
+    from granmix.theory import steady_state
+
+    try:
+        res = steady_state(mixture, heating)
+    except (ValueError, ArithmeticError):
+        return
+    if not bool(np.all(res.success)) and "nothing dissipates" in str(res.message):
+        raise NoSteadyStateError("alpha", f"{res.message}: every pair that collides is "
+                                          "elastic, so DSMC would only heat up; nothing to "
+                                          "measure")
+
+
+#: bytes per particle and per dimension of the engine's arrays (velocities, the
+#: kernel's scratch copy and work arrays), and the fixed cost per particle
+_BYTES_PER_PARTICLE_DIM = 3 * 8
+_BYTES_PER_PARTICLE = 6 * 8
+
+
+def memory_estimate(mixture, particles, collisions, burn_in, step, samples=1.0,
+                    workers=1) -> tuple[float, float]:
+    """(bytes, steps): memory of a run of ``workers`` replicas, and steps per replica.
+
+    Per replica: the particle arrays (about 8 (3 d + 6) bytes per particle)
+    and the per-step records of the time series (8 (2 N + 2) bytes per step,
+    growing with the run length), counted for all replicas at once.
+    """
+    d, ns = mixture.dim, mixture.n_species
+    with np.errstate(over="ignore"):
+        steps = (float(burn_in) + float(collisions)) / float(step) + 2.0
+        per = (float(particles) * (d * _BYTES_PER_PARTICLE_DIM + _BYTES_PER_PARTICLE)
+               + steps * 8.0 * (2 * ns + 2))
+    return per * workers, steps
+
+
+def _check_memory(mixture, particles, collisions, burn_in, step, samples, workers):
+    need, steps = memory_estimate(mixture, particles, collisions, burn_in, step, samples,
+                                  workers)
+    if not math.isfinite(steps) or steps > 2**62:
+        raise ParameterError("step", f"{steps:.3g} steps of {step:g} collisions per particle "
+                                     "cannot be counted; use a longer step or a shorter run")
+    limit = available_memory()
+    if limit is not None and need > limit:
+        grows = steps * 8.0 * (2 * mixture.n_species + 2) * workers
+        param = "collisions" if grows > need / 2 else "particles"
+        raise ParameterError(param, f"the run needs about {_size(need)} of memory "
+                                    f"({workers} replica(s) of {particles} particles, "
+                                    f"{steps:.3g} steps each), more than the {_size(limit)} "
+                                    "available (MemAvailable, or GRANMIX_MEMORY_LIMIT); use "
+                                    "fewer particles, collisions or workers")
+
+
+def _size(nbytes: float) -> str:
+    for unit, scale in (("PiB", 2**50), ("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20)):
+        if nbytes >= scale:
+            return f"{nbytes / scale:.3g} {unit}"
+    return f"{nbytes / 1024:.3g} KiB"
+
+
+class _CheckpointLock:
+    """An exclusive flock on ``.FILE.lock`` beside the checkpoint, held for the run."""
+
+    def __init__(self, path: Path):
+        lock = path.with_name(f".{path.name}.lock")
+        try:
+            self.fh = open(lock, "a+")
+        except OSError as exc:
+            raise OutputError("checkpoint", f"cannot write {path}: {exc.strerror}") from None
+        try:
+            fcntl.flock(self.fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self.fh.close()
+            raise StoreError("checkpoint", f"another granmix run is using {path}; wait for "
+                                           "it to finish or choose another file") from None
+
+    def close(self):
+        if self.fh is not None:
+            with contextlib.suppress(OSError):
+                fcntl.flock(self.fh.fileno(), fcntl.LOCK_UN)
+            self.fh.close()
+            self.fh = None
+
+
+def _is_checkpoint_of(path: Path, cfg) -> bool | None:
+    """True: a granmix checkpoint of this run; False: of another run; None: not one."""
+    import json
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as zf, zf.open("header.npy") as fh:
+            header = json.loads(str(np.lib.format.read_array(fh, allow_pickle=False)[()]))
+    except Exception:  # noqa: BLE001 - not a readable checkpoint
+        return None
+    from granmix.dsmc.engine import FORMAT
+
+    if not isinstance(header, dict) or header.get("format") != FORMAT:
+        return None
+    return header.get("params") == cfg.digest()
+
+
+def _checkpoint_lock(path: Path, cfg, resume: bool, force: bool) -> _CheckpointLock:
+    """Check that the checkpoint can be written (and may be), then lock it."""
+    path = Path(path)
+    check_writable(path, param="checkpoint")
+    lock = _CheckpointLock(path)
+    try:
+        if path.exists() and not force:
+            mine = _is_checkpoint_of(path, cfg)
+            if mine is None and path.stat().st_size > 0:
+                raise OutputError("checkpoint", f"{path} exists and is not a granmix checkpoint; "
+                                                "use --force to replace it, or choose another "
+                                                "file")
+            if mine is False:
+                raise OutputError("checkpoint", f"{path} holds the checkpoint of a run with other "
+                                                "parameters; use --force to replace it, or "
+                                                "choose another file")
+            if mine and not resume:
+                log.info("checkpoint %s of the same run is replaced (no --resume)", path)
+    except BaseException:
+        lock.close()
+        raise
+    return lock
 
 
 def _run_parallel(cfgs, paths, interval, resume, report_for):
@@ -410,17 +585,21 @@ def _combine(mixture, heating, summaries, cfg, seed, particles, workers, message
         cpu += s["cpu"]
     # burn-in check: the first and second halves of each replica's production
     # batches must agree within the batch-means errors
+    success, message = True, "stationary: the two halves of the production agree"
     for b in bT:
         h = b.shape[0] // 2
         if h >= 2:
             m1, e1 = E.mean_and_error(b[:h])
             m2, e2 = E.mean_and_error(b[h:2 * h])
-            z = np.abs(m1 - m2) / np.hypot(e1, e2)
-            if np.any(z > 5):
-                messages = list(messages) + [
-                    "temperatures still drift after the burn-in (first and second half of "
-                    f"the production differ by {float(np.max(z)):.1f} standard errors): "
-                    "increase burn_in"]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                z = np.abs(m1 - m2) / np.hypot(e1, e2)
+            if not np.all(np.isfinite(m1) & np.isfinite(m2)) or np.any(z > 5):
+                zmax = float(np.nanmax(z)) if np.any(np.isfinite(z)) else float("inf")
+                message = ("not stationary: the temperatures still drift at the end (first "
+                           f"and second half of the production differ by {zmax:.1f} standard "
+                           "errors); increase burn_in, or there is no steady state")
+                success = False
+                messages = list(messages) + [message]
                 break
     bT = np.concatenate(bT)
     bq = np.concatenate(bq)
@@ -471,4 +650,4 @@ def _combine(mixture, heating, summaries, cfg, seed, particles, workers, message
         cooling_rate=float(cooling), cooling_rate_err=float(cooling_err),
         time=series_t[step_idx].copy(), temperature_series=s0["rec_T"][step_idx].copy(),
         histogram_edges=edges, histograms=dens, gaussian=np.exp(-centres**2) / math.sqrt(math.pi),
-        resumed=bool(resumed), messages=tuple(messages))
+        resumed=bool(resumed), messages=tuple(messages), success=success, message=message)

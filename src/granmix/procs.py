@@ -1,0 +1,85 @@
+"""Worker processes that never outlive their parent, and how many of them to start.
+
+Every process granmix starts (DSMC replicas, the points of a sweep or a
+reproduction) calls :func:`exit_with_parent` first: a daemon thread checks
+every ``interval`` seconds that the process that started it is still its
+parent, and ends the worker at once (``os._exit``) when the parent is gone,
+for example after ``kill -9`` of the parent.  Finished results are already
+stored by the parent; a worker's unfinished point is simply run again by the
+next run.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+import warnings
+
+__all__ = ["exit_with_parent", "worker_initializer", "available_cores", "checked_workers",
+           "available_memory"]
+
+#: exit status of a worker whose parent died
+ORPHAN_EXIT = 75
+
+
+def exit_with_parent(interval: float = 0.5) -> None:
+    """End this process when its parent dies (a daemon thread polls the parent's pid)."""
+    parent = os.getppid()
+
+    def watch():
+        while True:
+            time.sleep(interval)
+            if os.getppid() != parent:
+                os._exit(ORPHAN_EXIT)
+
+    threading.Thread(target=watch, name="granmix-exit-with-parent", daemon=True).start()
+
+
+def worker_initializer() -> None:
+    """Initializer of granmix's process pools: leave Ctrl-C to the parent (which stops the
+    workers) and exit when the parent dies."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    exit_with_parent()
+
+
+def available_cores() -> int:
+    """The cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def checked_workers(workers: int, what: str = "processes") -> int:
+    """``workers`` capped at the available cores, with a warning when capped.
+
+    For pools whose results do not depend on their size (sweep and reproduction
+    points): more processes than cores only cost memory.
+    """
+    cores = available_cores()
+    if workers > cores:
+        warnings.warn(f"workers: {workers} {what} requested, {cores} cores available; "
+                      f"using {cores}", RuntimeWarning, stacklevel=2)
+        return cores
+    return workers
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to a new computation (MemAvailable of /proc/meminfo, or
+    the GRANMIX_MEMORY_LIMIT environment variable in bytes where set); None if unknown."""
+    limit = os.environ.get("GRANMIX_MEMORY_LIMIT")
+    if limit:
+        try:
+            return int(float(limit))
+        except ValueError:
+            pass
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
