@@ -55,7 +55,7 @@ def test_dsmc_readable_output_and_checkpoint_messages(tmp_path):
     (("--workers", "0"), "workers"),
 ])
 def test_dsmc_bad_input_exits_2_naming_the_parameter(args, name):
-    proc = _granmix("dsmc", "--quiet", *args)
+    proc = _granmix("dsmc", "--quiet", "--alpha", "0.9", *args)
     assert proc.returncode == 2
     assert proc.stderr.startswith(f"Error: {name}:"), proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
@@ -64,8 +64,8 @@ def test_dsmc_bad_input_exits_2_naming_the_parameter(args, name):
 def test_dsmc_corrupt_checkpoint_exits_2(tmp_path):
     ckpt = tmp_path / "bad.ckpt"
     ckpt.write_bytes(b"\x00" * 100)
-    proc = _granmix("dsmc", "--particles", "2000", "--collisions", "5", "--checkpoint",
-                    str(ckpt), "--resume", "--quiet")
+    proc = _granmix("dsmc", "--alpha", "0.9", "--particles", "2000", "--collisions", "5",
+                    "--checkpoint", str(ckpt), "--resume", "--quiet")
     assert proc.returncode == 2
     assert proc.stderr.startswith("Error: checkpoint:")
     assert ckpt.read_bytes() == b"\x00" * 100

@@ -36,7 +36,7 @@ from pathlib import Path
 from granmix.errors import OutputError
 
 __all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text", "check_writable",
-           "resolve_target", "current_umask", "is_ours_prefix"]
+           "resolve_target", "current_umask", "is_ours_prefix", "save_figure"]
 
 
 def current_umask() -> int:
@@ -212,3 +212,20 @@ def is_ours_prefix(*prefixes: bytes):
             return False
         return head == b"" or any(head.startswith(p) for p in prefixes)
     return test
+
+
+#: savefig options per format: no dates or versions, so that a figure is reproducible
+_FIGURE_OPTIONS = {"png": {"dpi": 150, "metadata": {"Software": None}},
+                   "pdf": {"metadata": {"CreationDate": None, "Producer": None,
+                                        "Creator": None}},
+                   "svg": {"metadata": {"Date": None, "Creator": None}}}
+
+
+def save_figure(fig, path, *, param: str = "out", **options) -> None:
+    """Write a matplotlib figure to ``path`` atomically, in the format of its suffix."""
+    fmt = Path(path).suffix.lower().lstrip(".")
+    with atomic_path(path, param=param, **options) as tmp:
+        try:
+            fig.savefig(tmp, format=fmt, **_FIGURE_OPTIONS.get(fmt, {}))
+        except OSError as exc:
+            raise _fail(param, path, exc) from None

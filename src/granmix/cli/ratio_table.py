@@ -74,6 +74,8 @@ POINT_COLUMNS = {
     "bath": PointColumn(int, "bath"),
     "tracer": PointColumn(int, "tracer"),
 }
+#: rows solved in one vectorised call (bounds the solver's memory)
+CHUNK_ROWS = 1 << 16
 #: the per-point columns that select a group (one vectorised solve each)
 _GROUP_BY = tuple(POINT_COLUMNS)
 
@@ -301,13 +303,23 @@ def _point_values(frame, defaults):
     return out
 
 
-def _group_keys(points, rows):
-    """{per-point values: row indices}, one entry per distinct combination."""
+def _group_keys(points, rows, present):
+    """{per-point values: row indices}, one entry per distinct combination (grouped by the
+    columns the table has; the others are the same on every row)."""
     import pandas as pd
 
-    frame = pd.DataFrame({c: pd.array(points[c], dtype=object) for c in _GROUP_BY})
-    groups = frame.groupby(list(_GROUP_BY), dropna=False, sort=False).indices
-    return {tuple(None if _isnan(v) else v for v in key): idx for key, idx in groups.items()}
+    if not present:
+        key = tuple(None if _isnan(points[c][0]) else points[c][0] for c in _GROUP_BY)
+        return {key: np.arange(rows)}
+    frame = pd.DataFrame({c: pd.array(points[c], dtype=object) for c in present})
+    groups = frame.groupby(list(present), dropna=False, sort=False).indices
+    out = {}
+    for key, idx in groups.items():
+        key = key if isinstance(key, tuple) else (key,)
+        values = dict(zip(present, key))
+        full = tuple(values[c] if c in values else points[c][idx[0]] for c in _GROUP_BY)
+        out[tuple(None if _isnan(v) else v for v in full)] = idx
+    return out
 
 
 def _isnan(x) -> bool:
@@ -378,13 +390,17 @@ def run_table(path, out, as_json, defaults, *, force=False) -> bool:
     results = {name: np.full(rows, np.nan) for name, _ in columns}
     success = np.zeros(rows, dtype=bool)
     message = np.full(rows, "", dtype=object)
-    for key, index in _group_keys(points, rows).items():
-        index = np.asarray(index)
-        res = _solve_group(key, index, arrays, lines, path)
-        for name, get in columns:
-            results[name][index] = get(res)
-        success[index] = res.success
-        message[index] = res.message
+    present = [c for c in _GROUP_BY if c in frame]
+    for key, group in _group_keys(points, rows, present).items():
+        group = np.asarray(group)
+        for start in range(0, len(group), CHUNK_ROWS):
+            # in chunks: the solver's memory stays bounded whatever the table's length
+            index = group[start:start + CHUNK_ROWS]
+            res = _solve_group(key, index, arrays, lines, path)
+            for name, get in columns:
+                results[name][index] = get(res)
+            success[index] = res.success
+            message[index] = res.message
     table = frame[header].copy()
     for name, _ in columns:
         table[name] = results[name]
@@ -437,7 +453,7 @@ def _dump(table, fh, as_json):
     arrays = {}
     for name in table.columns:
         values = table[name].to_numpy()
-        arrays[name] = pa.array(values.astype(str) if values.dtype == object else values)
+        arrays[name] = pa.array(values, type=pa.string() if values.dtype == object else None)
     fh.flush()
     raw = fh.buffer if hasattr(fh, "buffer") else None
     data = pa.table(arrays)

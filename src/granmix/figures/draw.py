@@ -101,7 +101,9 @@ def save(spec: FigureSpec, out_dir) -> list[Path]:
     paths = []
     png = out_dir / f"{spec.stem}.png"
     pdf = out_dir / f"{spec.stem}.pdf"
-    fig.savefig(png, dpi=150, metadata={"Software": None})
-    fig.savefig(pdf, metadata={"CreationDate": None, "Producer": None, "Creator": None})
+    from granmix.atomic import save_figure
+
+    save_figure(fig, png)
+    save_figure(fig, pdf)
     paths += [png, pdf]
     return paths

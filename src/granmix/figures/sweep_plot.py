@@ -125,6 +125,8 @@ def plot_sweep(ds, x: str, hue: str | None = None, *, select=None, logx: bool | 
             label = None
         if has_dsmc:
             done = point["dsmc_done"].values.astype(bool)
+            if "dsmc_success" in point:  # not stationary / no steady state: not a value
+                done = done & point["dsmc_success"].values.astype(bool)
             if done.any():
                 ax.errorbar(pos[done], point["dsmc_temperature_ratio"].values[done],
                             yerr=point["dsmc_temperature_ratio_err"].values[done],
@@ -166,12 +168,9 @@ def save_sweep_plot(ds, out, x: str, hue: str | None = None, **kwargs) -> Path:
     suffix = out.suffix.lower()
     if suffix not in (".png", ".pdf", ".svg"):
         raise ParameterError(f"out: {out.name}: give a .png, .pdf or .svg file name")
+    from granmix.atomic import check_writable, save_figure
+
+    check_writable(out, param="out")
     fig = plot_sweep(ds, x, hue, **kwargs)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if suffix == ".png":
-        fig.savefig(out, dpi=150, metadata={"Software": None})
-    elif suffix == ".pdf":
-        fig.savefig(out, metadata={"CreationDate": None, "Producer": None, "Creator": None})
-    else:
-        fig.savefig(out, metadata={"Date": None, "Creator": None})
+    save_figure(fig, out)
     return out

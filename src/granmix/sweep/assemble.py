@@ -92,9 +92,13 @@ def assemble(spec: SweepSpec, theory: dict | None, points: dict) -> xr.Dataset:
         counts = np.full((size, n, n), -1, dtype=np.int64)
         arrays = {name: np.full((size, n) if per else size, np.nan)
                   for name, (_, per, _) in _DSMC_VARS.items()}
+        success = np.zeros(size, dtype=bool)
+        message = np.full(size, "not run", dtype=object)
         for index, record in points.items():
             res = record["result"]
             done[index] = True
+            success[index] = bool(res.get("success", True))
+            message[index] = str(res.get("message", ""))
             seeds[index] = record["seed"]
             counts[index] = np.asarray(res["collisions"], dtype=np.int64).reshape(n, n)
             for name, (key, _, _) in _DSMC_VARS.items():
@@ -106,6 +110,11 @@ def assemble(spec: SweepSpec, theory: dict | None, points: dict) -> xr.Dataset:
                           {"long_name": long})
         data["dsmc_collisions"] = (dims + ("species", "partner"), counts.reshape(shape + (n, n)),
                                    {"long_name": "collisions per pair of species (DSMC)"})
+        data["dsmc_success"] = (dims, success.reshape(shape),
+                                {"long_name": "whether DSMC measured a stationary state (false: "
+                                              "not run, still drifting, or no steady state)"})
+        data["dsmc_message"] = (dims, message.reshape(shape).astype(str),
+                                {"long_name": "why DSMC succeeded or not"})
         data["dsmc_seed"] = (dims, seeds.reshape(shape),
                              {"long_name": "seed of the point's DSMC run (-1: not run)"})
     return xr.Dataset(data, coords=coords, attrs=attrs)

@@ -35,8 +35,10 @@ RESULT_FIELDS = {
     "temperatures": "species", "temperatures_err": "species",
     "a2": "species", "a2_err": "species", "collisions": "pairs",
     "wall_seconds": "float", "collisions_per_second": "float",
-    "seed": "int", "particles": "int",
+    "seed": "int", "particles": "int", "success": "bool", "message": "str",
 }
+#: what a field is where an engine's result lacks it (an engine without the check)
+_MISSING = {"success": True, "message": ""}
 
 
 def resolve_engine(engine: str):
@@ -49,8 +51,12 @@ def result_record(result) -> dict:
     """Plain (JSON-ready) copy of the DSMC result fields the sweep keeps."""
     out = {}
     for name, kind in RESULT_FIELDS.items():
-        value = getattr(result, name)
-        if kind == "float":
+        value = getattr(result, name, _MISSING.get(name))
+        if kind == "bool":
+            out[name] = bool(value)
+        elif kind == "str":
+            out[name] = str(value)
+        elif kind == "float":
             out[name] = float(value)
         elif kind == "int":
             out[name] = int(value)
@@ -63,13 +69,62 @@ def result_record(result) -> dict:
 
 def evaluate_point(task: dict, engine: str = DEFAULT_ENGINE) -> dict:
     """Run DSMC at one point described by ``task`` (see :func:`dsmc_tasks`)."""
+    from granmix.errors import NoSteadyStateError
+
     mixture, heating = build_point(task["inputs"])
     simulate = resolve_engine(engine)
     kwargs = dict(particles=task["particles"], collisions=task["collisions"], seed=task["seed"],
                   workers=1, progress=False)
     if task.get("burn_in") is not None:
         kwargs["burn_in"] = task["burn_in"]
-    return result_record(simulate(mixture, heating, **kwargs))
+    try:
+        return result_record(simulate(mixture, heating, **kwargs))
+    except NoSteadyStateError as exc:
+        return no_steady_state_record(mixture.n_species, task, str(exc))
+
+
+def no_steady_state_record(n: int, task: dict, message: str) -> dict:
+    """The record of a point DSMC does not run because it has no steady state."""
+    nan = float("nan")
+    return {"temperature_ratio": nan, "temperature_ratio_err": nan,
+            "temperatures": [nan] * n, "temperatures_err": [nan] * n, "a2": [nan] * n,
+            "a2_err": [nan] * n, "collisions": [[0] * n for _ in range(n)],
+            "wall_seconds": 0.0, "collisions_per_second": 0.0, "seed": int(task["seed"]),
+            "particles": int(task["particles"]), "success": False, "message": message}
+
+
+def point_check(n: int):
+    """The shape a stored DSMC point of ``n`` species must have (see RESULT_FIELDS)."""
+    def check(record):
+        res = record["result"]
+        int(record["seed"])
+        for name, kind in RESULT_FIELDS.items():
+            if name in _MISSING and name not in res:
+                continue
+            value = res[name]
+            if kind == "species" and len(value) != n:
+                raise ValueError(f"{name} has {len(value)} values for {n} species")
+            if kind == "pairs" and np.asarray(value).shape != (n, n):
+                raise ValueError(f"{name} has shape {np.asarray(value).shape}, expected "
+                                 f"({n}, {n})")
+            if kind in ("float", "int"):
+                float(value)
+        return True
+    return check
+
+
+def theory_check(spec):
+    """The shapes the stored theory of ``spec`` must have."""
+    shape, n = spec.shape, spec.n_species
+
+    def check(arrays):
+        for name, extra in (("temperature_ratio", ()), ("temperatures", (n,)),
+                            ("cooling_rates", (n,)), ("theory_success", ())):
+            if arrays[name].shape != shape + extra:
+                raise ValueError(f"{name} has shape {arrays[name].shape}, expected "
+                                 f"{shape + extra}")
+        return True
+    return check
 
 
 def dsmc_tasks(spec: SweepSpec, indices, grid: Grid | None = None) -> list[dict]:
@@ -114,9 +169,22 @@ def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = 
     say = log or (lambda line: None)
     out = Path(out)
     grid = Grid(spec)
+    csv_path = None if not csv else (out.with_suffix(".csv") if csv is True else Path(csv))
+    if csv_path is not None and csv_path.resolve() == out.resolve():
+        from granmix.errors import ParameterError
+
+        raise ParameterError("csv", f"the CSV table would be written over the netCDF file "
+                                    f"{out}; give --out a .nc name")
+    from granmix.atomic import check_writable
+
+    check_writable(out, param="out")
+    if csv_path is not None:
+        check_writable(csv_path, param="csv")
+    theory_ok = theory_check(spec)
+    point_ok = point_check(spec.n_species)
     with PointStore.open(out, spec, force=force) as store:
         if spec.theory:
-            if store.has_theory():
+            if store.has_theory(theory_ok):
                 say(f"theory: {spec.n_points} points already stored")
             else:
                 start = time.perf_counter()
@@ -124,7 +192,7 @@ def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = 
                 say(f"theory: {spec.n_points} points solved in {time.perf_counter() - start:.2f} s")
         wanted = grid.dsmc_indices()
         if len(wanted):
-            done = store.done()
+            done = set(store.load_points(point_ok))
             missing = [int(i) for i in wanted if int(i) not in done]
             say(f"DSMC: {len(wanted)} points, {len(wanted) - len(missing)} already stored, "
                 f"{len(missing)} to run")
@@ -134,10 +202,11 @@ def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = 
                                          timeout=connect_timeout)
                 _run_dsmc(spec, grid, store, missing, len(wanted), executor, progress, engine,
                           say)
-        ds = assemble(spec, store.load_theory() if spec.theory else None, store.load_points())
+        ds = assemble(spec, store.load_theory(theory_ok) if spec.theory else None,
+                      store.load_points(point_ok))
         write_netcdf(ds, out)
-        if csv:
-            write_csv(ds, out.with_suffix(".csv") if csv is True else Path(csv))
+        if csv_path is not None:
+            write_csv(ds, csv_path)
     return ds
 
 

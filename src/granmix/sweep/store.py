@@ -10,33 +10,32 @@ For ``--out results.nc`` the store is the folder ``results.nc.points/``::
 
 Every file is written atomically (temporary file, fsync, rename), so a crash
 or ``kill -9`` leaves each point either stored completely or not at all; a
-new run computes only the points without a file.  Only the process that runs
-the sweep writes here (workers return their results to it).
+new run computes only the points without a sound file.  Every point and the
+theory carry a checksum (:mod:`granmix.records`): a truncated, corrupt,
+edited or wrong-shape file is never used; it is reported
+(:class:`~granmix.errors.RecordWarning`) and computed again.  Only the
+process that runs the sweep writes here (workers return their results to it).
 """
 
 from __future__ import annotations
 
 import fcntl
-import io
 import json
 import os
 import re
 import uuid
 from pathlib import Path
 
-import numpy as np
-
-from granmix.atomic import atomic_write_bytes, atomic_write_text
+from granmix.atomic import atomic_write_text
 from granmix.errors import StoreError
+from granmix.records import read_arrays, read_record, write_arrays, write_record
 
 __all__ = ["PointStore", "StoreError", "store_path"]
-
 
 def store_path(out) -> Path:
     """The store folder of the output file ``out``."""
     out = Path(out)
     return out.with_name(out.name + ".points")
-
 
 class PointStore:
     """Finished points of one spec, kept next to the output file."""
@@ -144,18 +143,17 @@ class PointStore:
     def theory_file(self) -> Path:
         return self.root / f"theory-{self.hash}.npz"
 
-    def has_theory(self) -> bool:
-        return self.theory_file.exists()
+    def has_theory(self, check=None) -> bool:
+        """Whether a sound theory file is stored (a corrupt one warns and counts as none)."""
+        return self.load_theory(check) is not None
 
     def save_theory(self, arrays: dict):
-        buf = io.BytesIO()
-        np.savez(buf, **arrays)
-        atomic_write_bytes(self.theory_file, buf.getvalue())
+        write_arrays(self.theory_file, arrays)
         self.log(f"theory {self.run_id}")
 
-    def load_theory(self) -> dict:
-        with np.load(self.theory_file) as data:
-            return {k: data[k] for k in data.files}
+    def load_theory(self, check=None) -> dict | None:
+        """The stored theory arrays, or None (none stored, or it fails its checks)."""
+        return read_arrays(self.theory_file, check)
 
     # ---------------------------------------------------------------- DSMC
     def point_file(self, index: int) -> Path:
@@ -173,15 +171,25 @@ class PointStore:
     def save_point(self, index: int, record: dict):
         """Store one finished point atomically, then log it."""
         record = dict(record, index=int(index), run=self.run_id)
-        atomic_write_text(self.point_file(index), json.dumps(record))
+        write_record(self.point_file(index), record)
         self.log(f"stored {int(index)} {self.run_id}")
 
-    def load_point(self, index: int) -> dict:
-        return json.loads(self.point_file(index).read_text())
+    def load_point(self, index: int, check=None) -> dict | None:
+        """The stored point, or None (with a RecordWarning if its file fails its checks)."""
+        def full_check(record):
+            if int(record["index"]) != int(index):
+                raise ValueError(f"the record is of point {record['index']}")
+            return check is None or check(record)
+        return read_record(self.point_file(index), full_check)
 
-    def load_points(self) -> dict[int, dict]:
-        return {i: self.load_point(i) for i in sorted(self.done())}
-
+    def load_points(self, check=None) -> dict[int, dict]:
+        """Every sound stored point (the others warn and are left out, to be run again)."""
+        out = {}
+        for i in sorted(self.done()):
+            record = self.load_point(i, check)
+            if record is not None:
+                out[i] = record
+        return out
 
 def _output_hash(out: Path) -> str | None:
     try:
@@ -193,4 +201,5 @@ def _output_hash(out: Path) -> str | None:
         return "unknown"
     if isinstance(value, bytes):
         value = value.decode()
-    return None if value is None else str(value)
+    # a netCDF without granmix's spec hash is not ours either
+    return "unknown" if value is None else str(value)
