@@ -242,9 +242,13 @@ def test_drift_after_burn_in_is_reported():
     cold = simulate(mix, WhiteNoise(), particles=4000, collisions=10, burn_in=0, seed=1,
                     initial_temperatures=[0.05, 0.05], step=0.5)
     assert any("increase burn_in" in m for m in cold.messages)
+    # a drifting run is no steady-state value: success false, the reason in message
+    assert not cold.success and "not stationary" in cold.message
+    assert cold.to_dict()["success"] is False
     warm = simulate(mix, WhiteNoise(), particles=4000, collisions=30, burn_in=5, seed=1,
                     step=0.5)
     assert not any("increase burn_in" in m for m in warm.messages)
+    assert warm.success
 
 
 def test_white_noise_step_average_keeps_the_splitting_bias_small():

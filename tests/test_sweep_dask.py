@@ -21,7 +21,7 @@ from test_sweep import SPEC, physics
 @pytest.fixture(scope="module")
 def cluster():
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address=None,
+                                  host="127.0.0.1", dashboard_address=":0", scheduler_port=0,
                                   silence_logs=logging.ERROR) as cl:
         cl.wait_for_workers(2, timeout=60)
         yield cl

@@ -25,8 +25,18 @@ ORPHAN_EXIT = 75
 
 
 def exit_with_parent(interval: float = 0.5) -> None:
-    """End this process when its parent dies (a daemon thread polls the parent's pid)."""
-    parent = os.getppid()
+    """End this process when its parent dies (a daemon thread polls the parent's pid).
+
+    The parent is the process that started this one (``multiprocessing``'s
+    record of it where there is one), so that a parent killed while this
+    worker was still starting is noticed too.
+    """
+    import multiprocessing
+
+    starter = multiprocessing.parent_process()
+    parent = starter.pid if starter is not None and starter.pid else os.getppid()
+    if os.getppid() != parent:
+        os._exit(ORPHAN_EXIT)
 
     def watch():
         while True:

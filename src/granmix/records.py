@@ -122,10 +122,15 @@ def read_arrays(path, check=None) -> dict | None:
     """The arrays stored at ``path``; None (with a RecordWarning) if they fail their checks,
     None (silently) if there is no file."""
     path = Path(path)
-    if not path.exists():
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        _warn(path, f"unreadable ({exc.strerror})")
         return None
     try:
-        with np.load(path, allow_pickle=False) as data:
+        with np.load(io.BytesIO(raw), allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
     except Exception as exc:  # noqa: BLE001 - any read failure: truncated or corrupt
         _warn(path, f"unreadable ({type(exc).__name__}: truncated or corrupt)")

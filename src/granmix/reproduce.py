@@ -162,13 +162,19 @@ def reproduce(out=DEFAULT_OUT, *, quick: bool = False, cache_dir=None, use_cache
     t_start = time.perf_counter()
     if workers is not None and workers < 1:
         raise ParameterError(f"workers: must be >= 1, got {workers}")
+    from granmix.atomic import check_writable
+    from granmix.procs import checked_workers
+
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    # before any work: a read-only or full output or cache is one line, not a lost run
+    check_writable(out / "report.md", param="out")
     say = log or (lambda msg: None)
-    workers = default_workers() if workers is None else int(workers)
+    workers = default_workers() if workers is None else checked_workers(int(workers))
     settings = settings or (QUICK_DSMC if quick else FULL_DSMC)
     cache_root = (Path(cache_dir) if cache_dir is not None else default_cache_dir()) / "dsmc" \
         if use_cache else None
+    if cache_root is not None:
+        check_writable(cache_root / "probe", param="cache")
     run = Reproduction(out=out, quick=quick, settings=settings if dsmc else None,
                        workers=workers)
 

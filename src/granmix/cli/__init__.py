@@ -70,8 +70,19 @@ def cli():
     """granmix: granular temperatures of inelastic hard-sphere mixtures."""
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    """Warnings on the command line: one line, ``warning: ...``."""
+    try:
+        (file or sys.stderr).write(f"warning: {message}\n")
+    except OSError:
+        pass
+
+
 def main(argv=None):
     """Console entry point: run the CLI, turning parameter errors into exit 2."""
+    import warnings
+
+    warnings.showwarning = _one_line_warning
     try:
         cli.main(args=argv, prog_name="granmix", standalone_mode=False)
     except click.exceptions.Abort:

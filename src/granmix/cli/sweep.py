@@ -53,6 +53,9 @@ def sweep(spec, out, csv, workers, scheduler, scheduler_file, connect_timeout, f
                              "run the points with --scheduler")
     if workers is not None and workers < 1:
         raise ParameterError(f"workers: must be >= 1, got {workers}")
+    if not connect_timeout > 0 or connect_timeout == float("inf"):
+        raise ParameterError("connect-timeout", f"must be a number of seconds > 0, got "
+                                                f"{connect_timeout:g}")
     parsed = load_spec(spec)
     out = Path(out) if out is not None else Path(Path(spec).stem + ".nc")
 

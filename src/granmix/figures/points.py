@@ -17,7 +17,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
-import os
 import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -27,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from granmix import __version__
-from granmix.atomic import atomic_write_text
+from granmix.records import read_record, write_record
 from granmix.figures.model import Case
 
 __all__ = ["DSMCSettings", "PointResult", "run_point", "point_key", "point_seed",
@@ -141,16 +140,13 @@ class PointCache:
         return None if self.root is None else self.root / key[:2] / f"{key}.json"
 
     def get(self, key: str) -> dict | None:
+        """The cached record of ``key``; None if absent or if the entry fails its checksum
+        or shape check (then with a RecordWarning: it is computed again)."""
         path = self.path(key)
-        if path is None or not path.is_file():
+        if path is None:
             return None
-        try:
-            entry = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            return None  # unreadable entry: recompute (it is rewritten atomically)
-        if not isinstance(entry, dict) or entry.get("key") != key:
-            return None
-        return entry.get("result")
+        entry = read_record(path, lambda e: _entry_check(e, key))
+        return None if entry is None else entry["result"]
 
     def put(self, key: str, case: Case, settings: DSMCSettings, seed: int, record: dict):
         path = self.path(key)
@@ -158,15 +154,24 @@ class PointCache:
             return
         entry = {"key": key, "granmix": __version__, "case": case.as_dict(),
                  "settings": settings.as_dict(), "seed": seed, "result": record}
-        atomic_write_text(path, json.dumps(entry, indent=1, sort_keys=True))
+        write_record(path, entry, param="cache")
+
+
+def _entry_check(entry, key) -> bool:
+    """A cache entry's shape: its own key, and a result with a finite-or-NaN gamma."""
+    if entry.get("key") != key:
+        raise ValueError("the entry is of another point (its key differs from its name)")
+    result = entry["result"]
+    float(result["temperature_ratio"])
+    float(result["temperature_ratio_err"])
+    return isinstance(result, dict)
 
 
 def default_workers() -> int:
     """The cores this process may use."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
+    from granmix.procs import available_cores
+
+    return available_cores()
 
 
 def compute_points(cases: Iterable[Case], settings: DSMCSettings, *, base_seed: int = 2002,
@@ -210,7 +215,10 @@ def compute_points(cases: Iterable[Case], settings: DSMCSettings, *, base_seed: 
         for case, seed, key in todo:
             finish(case, seed, key, point_function(case, settings, seed))
     elif todo:
-        pool = ProcessPoolExecutor(max_workers=min(workers, len(todo)))
+        from granmix.procs import worker_initializer
+
+        pool = ProcessPoolExecutor(max_workers=min(workers, len(todo)),
+                                   initializer=worker_initializer)
         pending = {}
         try:
             for case, seed, key in todo:

@@ -9,9 +9,8 @@ the numbers.
 
 from __future__ import annotations
 
+import math
 import multiprocessing
-import os
-import signal
 from collections.abc import Callable, Iterable, Iterator
 
 __all__ = ["LocalExecutor", "DaskExecutor", "make_executor", "default_workers"]
@@ -19,15 +18,17 @@ __all__ = ["LocalExecutor", "DaskExecutor", "make_executor", "default_workers"]
 
 def default_workers() -> int:
     """The cores this process may use."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
+    from granmix.procs import available_cores
+
+    return available_cores()
 
 
 def _ignore_interrupt():
-    """Worker processes leave Ctrl-C to the parent, which stops them."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    """Worker processes leave Ctrl-C to the parent, which stops them, and exit when the
+    parent dies."""
+    from granmix.procs import worker_initializer
+
+    worker_initializer()
 
 
 class LocalExecutor:
@@ -39,6 +40,9 @@ class LocalExecutor:
             from granmix.mixture import ParameterError
 
             raise ParameterError(f"workers: must be >= 1, got {self.workers}")
+        from granmix.procs import checked_workers
+
+        self.workers = checked_workers(self.workers)
 
     def describe(self, n_tasks: int | None = None) -> str:
         used = self.workers if n_tasks is None else max(1, min(self.workers, n_tasks))
@@ -100,16 +104,20 @@ class DaskExecutor:
 
         from granmix.mixture import ParameterError
 
+        if not (isinstance(timeout, (int, float)) and math.isfinite(timeout) and timeout > 0):
+            raise ParameterError("connect-timeout", f"must be a number of seconds > 0, got "
+                                                    f"{timeout!r}")
+        what = "scheduler-file" if scheduler_file is not None else "scheduler"
+        target = scheduler_file if scheduler_file is not None else scheduler
+        if scheduler_file is not None:
+            # read the file here: Client(scheduler_file=...) waits for a missing file
+            # forever and fails on a bad one with an assertion
+            scheduler = _scheduler_address(scheduler_file)
         try:
-            if scheduler_file is not None:
-                client = Client(scheduler_file=str(scheduler_file), timeout=timeout)
-            else:
-                client = Client(scheduler, timeout=timeout)
-        except (OSError, TimeoutError, ValueError) as exc:
-            what = "scheduler-file" if scheduler_file is not None else "scheduler"
-            target = scheduler_file if scheduler_file is not None else scheduler
-            raise ParameterError(f"{what}: cannot reach the Dask scheduler at {target}: {exc}") \
-                from None
+            client = Client(scheduler, timeout=timeout)
+        except Exception as exc:  # noqa: BLE001 - any failure to connect: one line
+            raise ParameterError(what, f"cannot reach the Dask scheduler at {target} within "
+                                       f"{timeout:g} s ({type(exc).__name__}: {exc})") from None
         return cls(client, owns=True)
 
     def describe(self, n_tasks: int | None = None) -> str:
@@ -155,6 +163,28 @@ class DaskExecutor:
     def close(self):
         if self.owns:
             self.client.close()
+
+
+def _scheduler_address(path) -> str:
+    """The address in a Dask scheduler file; ParameterError if it is missing or malformed."""
+    import json
+
+    from granmix.mixture import ParameterError
+
+    try:
+        with open(path, encoding="utf-8") as fh:
+            data = json.loads(fh.read())
+    except FileNotFoundError:
+        raise ParameterError("scheduler-file", f"{path} does not exist (start the scheduler "
+                                               "with --scheduler-file first)") from None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ParameterError("scheduler-file", f"{path} is not a Dask scheduler file "
+                                               f"(JSON with an address): {exc}") from None
+    address = data.get("address") if isinstance(data, dict) else None
+    if not isinstance(address, str) or "://" not in address:
+        raise ParameterError("scheduler-file", f"{path} has no scheduler address "
+                                               "(expected JSON with \"address\": \"tcp://...\")")
+    return address
 
 
 def _granmix_version():
