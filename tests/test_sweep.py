@@ -33,7 +33,7 @@ SPEC = textwrap.dedent("""\
 
     [compute]
     theory = true
-    dsmc = {particles = 2000, collisions = 20, burn_in = 5, seed = 11, points = [
+    dsmc = {particles = 2000, collisions = 20, burn_in = 10, seed = 11, points = [
         {mass_ratio = 3.0, heating = "white-noise"},
         {mass_ratio = 8.0, alpha = 0.9},
     ]}
@@ -104,7 +104,7 @@ def test_dsmc_equals_point_by_point_bit_for_bit(small):
         heating = WhiteNoise(1.0) if c["heating"] == "white-noise" else FreeCooling(1.0)
         seed = int(np.random.SeedSequence(11).spawn(index + 1)[index]
                    .generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
-        ref = simulate(mixture, heating, particles=2000, collisions=20, burn_in=5, seed=seed)
+        ref = simulate(mixture, heating, particles=2000, collisions=20, burn_in=10, seed=seed)
         got = ds.sel(c)
         assert int(got["dsmc_seed"]) == seed
         assert float(got["dsmc_temperature_ratio"]) == ref.temperature_ratio

@@ -311,3 +311,30 @@ def _same(a, b) -> bool:
     if isinstance(a, str) or isinstance(b, str):
         return a == b
     return bool(np.isclose(a, b, rtol=1e-12, atol=1e-15))
+
+
+#: bytes of memory per grid point and per float of its inputs and results that the
+#: vectorised theory needs at its peak (inputs, pair weights, the solver's work arrays)
+_THEORY_BYTES_PER_VALUE = 8 * 12
+
+
+def grid_memory(spec) -> float:
+    """Bytes the theory over the whole grid of ``spec`` needs at its peak (an estimate)."""
+    n = spec.n_species
+    values = 4 * n + 3 * n * n + 4  # mass, diameter, density, T, zeta; alpha, chi, w; ...
+    return float(spec.n_points) * values * _THEORY_BYTES_PER_VALUE
+
+
+def check_grid_memory(spec) -> None:
+    """Refuse (ParameterError for ``axes``) a grid whose theory cannot fit in memory."""
+    from granmix.errors import ParameterError
+    from granmix.procs import available_memory
+
+    need = grid_memory(spec) if spec.theory else 0.0
+    limit = available_memory()
+    if limit is not None and need > limit:
+        raise ParameterError("axes", f"the theory over {spec.n_points} grid points needs about "
+                                     f"{need / 2**30:.3g} GiB of memory, more than the "
+                                     f"{limit / 2**30:.3g} GiB available (MemAvailable, or "
+                                     "GRANMIX_MEMORY_LIMIT); split the sweep into smaller "
+                                     "grids")

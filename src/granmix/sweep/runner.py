@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from granmix.sweep.executors import make_executor
-from granmix.sweep.grid import Grid, build_point
+from granmix.sweep.grid import Grid, build_point, check_grid_memory
 from granmix.sweep.spec import SweepSpec, load_spec
 from granmix.sweep.store import PointStore
 
@@ -168,6 +168,7 @@ def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = 
         spec = load_spec(spec)
     say = log or (lambda line: None)
     out = Path(out)
+    check_grid_memory(spec)
     grid = Grid(spec)
     csv_path = None if not csv else (out.with_suffix(".csv") if csv is True else Path(csv))
     if csv_path is not None and csv_path.resolve() == out.resolve():

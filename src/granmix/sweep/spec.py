@@ -373,9 +373,14 @@ class _Checker:
         spec = SweepSpec(source=self.source, text=self.text, data=data, fixed=fixed,
                          axes=tuple(axes), theory=theory, method=method, dsmc=dsmc, hash=digest,
                          origins=self.origins)
-        # build every point's mixture once: catches combined errors (close packing, ...)
-        from granmix.sweep.grid import Grid
+        # a grid too large for the memory is refused before anything is built
+        from granmix.sweep.grid import Grid, check_grid_memory
 
+        try:
+            check_grid_memory(spec)
+        except ParameterError as exc:
+            self.fail(("axes",), "axes", exc.reason)
+        # build every point's mixture once: catches combined errors (close packing, ...)
         Grid(spec).validate()
         return spec
 
