@@ -80,16 +80,23 @@ def _warn(path, reason):
     warnings.warn(f"{path}: {reason}; not used, computed again", RecordWarning, stacklevel=3)
 
 
-def read_record(path, check=None) -> dict | None:
-    """The body stored at ``path``; None (with a RecordWarning) if it fails its checks,
-    None (silently) if there is no file."""
-    path = Path(path)
+def _read_bytes(path: Path) -> bytes | None:
+    """The file's bytes; None if there is none (silently) or it cannot be read (warned)."""
     try:
-        raw = path.read_bytes()
+        return path.read_bytes()
     except FileNotFoundError:
         return None
     except OSError as exc:
         _warn(path, f"unreadable ({exc.strerror})")
+        return None
+
+
+def read_record(path, check=None) -> dict | None:
+    """The body stored at ``path``; None (with a RecordWarning) if it fails its checks,
+    None (silently) if there is no file."""
+    path = Path(path)
+    raw = _read_bytes(path)
+    if raw is None:
         return None
     try:
         text = raw.decode("utf-8")
@@ -122,12 +129,8 @@ def read_arrays(path, check=None) -> dict | None:
     """The arrays stored at ``path``; None (with a RecordWarning) if they fail their checks,
     None (silently) if there is no file."""
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        return None
-    except OSError as exc:
-        _warn(path, f"unreadable ({exc.strerror})")
+    raw = _read_bytes(path)
+    if raw is None:
         return None
     try:
         with np.load(io.BytesIO(raw), allow_pickle=False) as data:
@@ -145,8 +148,7 @@ def read_arrays(path, check=None) -> dict | None:
     if check is not None:
         try:
             ok = check(arrays)
-        except Exception as exc:  # noqa: BLE001
-            ok = False
+        except Exception as exc:  # noqa: BLE001 - any failure of the check: wrong shape
             _warn(path, f"wrong shape ({type(exc).__name__}: {exc})")
             return None
         if ok is False:
