@@ -61,14 +61,19 @@ def unseal(text: str, check=None) -> tuple[dict | None, str]:
     body = data["body"]
     if hashlib.sha256(_canonical(body)).hexdigest() != data["sha256"]:
         return None, "checksum mismatch (the file was changed after granmix wrote it)"
-    if check is not None:
-        try:
-            ok = check(body)
-        except Exception as exc:  # noqa: BLE001 - any failure of the check: wrong shape
-            return None, f"wrong shape ({type(exc).__name__}: {exc})"
-        if ok is False:
-            return None, "wrong shape"
-    return body, ""
+    reason = _shape_problem(check, body)
+    return (None, reason) if reason else (body, "")
+
+
+def _shape_problem(check, value) -> str:
+    """"" where ``check`` (None: no check) accepts ``value``, else why not."""
+    if check is None:
+        return ""
+    try:
+        ok = check(value)
+    except Exception as exc:  # noqa: BLE001 - any failure of the check: wrong shape
+        return f"wrong shape ({type(exc).__name__}: {exc})"
+    return "wrong shape" if ok is False else ""
 
 
 def write_record(path, body: dict, **options) -> None:
@@ -80,33 +85,35 @@ def _warn(path, reason):
     warnings.warn(f"{path}: {reason}; not used, computed again", RecordWarning, stacklevel=3)
 
 
-def _read_bytes(path: Path) -> bytes | None:
-    """The file's bytes; None if there is none (silently) or it cannot be read (warned)."""
+def _read(path, decode, check):
+    """decode(bytes, check) -> (value, reason) on the file's bytes; None if there is no
+    file (silently) or it fails (with a RecordWarning naming the file and the reason)."""
+    path = Path(path)
     try:
-        return path.read_bytes()
+        raw = path.read_bytes()
     except FileNotFoundError:
         return None
     except OSError as exc:
         _warn(path, f"unreadable ({exc.strerror})")
         return None
+    value, reason = decode(raw, check)
+    if value is None:
+        _warn(path, reason)
+    return value
+
+
+def _decode_record(raw: bytes, check):
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        return None, "not UTF-8 text (corrupt)"
+    return unseal(text, check)
 
 
 def read_record(path, check=None) -> dict | None:
     """The body stored at ``path``; None (with a RecordWarning) if it fails its checks,
     None (silently) if there is no file."""
-    path = Path(path)
-    raw = _read_bytes(path)
-    if raw is None:
-        return None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError:
-        _warn(path, "not UTF-8 text (corrupt)")
-        return None
-    body, reason = unseal(text, check)
-    if body is None:
-        _warn(path, reason)
-    return body
+    return _read(path, _decode_record, check)
 
 
 def _arrays_digest(arrays: dict) -> str:
@@ -125,33 +132,22 @@ def write_arrays(path, arrays: dict, **options) -> None:
     atomic_write_bytes(path, buf.getvalue(), **options)
 
 
-def read_arrays(path, check=None) -> dict | None:
-    """The arrays stored at ``path``; None (with a RecordWarning) if they fail their checks,
-    None (silently) if there is no file."""
-    path = Path(path)
-    raw = _read_bytes(path)
-    if raw is None:
-        return None
+def _decode_arrays(raw: bytes, check):
     try:
         with np.load(io.BytesIO(raw), allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
     except Exception as exc:  # noqa: BLE001 - any read failure: truncated or corrupt
-        _warn(path, f"unreadable ({type(exc).__name__}: truncated or corrupt)")
-        return None
+        return None, f"unreadable ({type(exc).__name__}: truncated or corrupt)"
     stored = arrays.pop("__sha256__", None)
     if stored is None:
-        _warn(path, "no checksum (written by an older granmix)")
-        return None
+        return None, "no checksum (written by an older granmix)"
     if str(stored[()]) != _arrays_digest(arrays):
-        _warn(path, "checksum mismatch (the file was changed after granmix wrote it)")
-        return None
-    if check is not None:
-        try:
-            ok = check(arrays)
-        except Exception as exc:  # noqa: BLE001 - any failure of the check: wrong shape
-            _warn(path, f"wrong shape ({type(exc).__name__}: {exc})")
-            return None
-        if ok is False:
-            _warn(path, "wrong shape")
-            return None
-    return arrays
+        return None, "checksum mismatch (the file was changed after granmix wrote it)"
+    reason = _shape_problem(check, arrays)
+    return (None, reason) if reason else (arrays, "")
+
+
+def read_arrays(path, check=None) -> dict | None:
+    """The arrays stored at ``path``; None (with a RecordWarning) if they fail their checks,
+    None (silently) if there is no file."""
+    return _read(path, _decode_arrays, check)
