@@ -76,5 +76,11 @@ def sweep(spec, out, csv, workers, scheduler, scheduler_file, connect_timeout, f
                    "resume.", err=True)
         sys.exit(130)
     n_dsmc = int(ds["dsmc_done"].sum()) if "dsmc_done" in ds else 0
+    if "dsmc_success" in ds:
+        failed = int((ds["dsmc_done"] & ~ds["dsmc_success"]).sum())
+        if failed:
+            click.echo(f"warning: {failed} DSMC point(s) not stationary or without a steady "
+                       "state: stored with dsmc_success = false (see dsmc_message), left out "
+                       "of granmix plot", err=True)
     say(f"wrote {out} ({parsed.n_points} points, {n_dsmc} with DSMC)"
         + (f" and {out.with_suffix('.csv')}" if csv else ""))
