@@ -274,7 +274,7 @@ def _inputs(header, frame, defaults, n):
     return arrays
 
 
-def _point_values(frame, defaults):
+def _point_values(frame, defaults, path):
     """Per-point columns as arrays (the option's value where the table has no column)."""
     rows = len(frame)
     out = {}
@@ -289,8 +289,8 @@ def _point_values(frame, defaults):
                 bad = ~np.isfinite(values) | (values != np.round(values))
                 if bad.any():
                     k = int(np.argmax(bad))
-                    raise ParameterError("table", f"line {frame['line'].iloc[k]}: {name}: "
-                                                  f"{values[k]!r} is not an integer")
+                    raise ParameterError("table", f"{path} line {frame['line'].iloc[k]}: "
+                                                  f"{name}: {values[k]!r} is not an integer")
         else:
             values = np.full(rows, defaults.get(col.option), dtype=object)
         out[name] = values
@@ -298,7 +298,7 @@ def _point_values(frame, defaults):
         bad = ~np.isin(out[name].astype(str), choices)
         if bad.any():
             k = int(np.argmax(bad))
-            raise ParameterError("table", f"line {frame['line'].iloc[k]}: {name}: "
+            raise ParameterError("table", f"{path} line {frame['line'].iloc[k]}: {name}: "
                                           f"{out[name][k]!r} is not one of {', '.join(choices)}")
     return out
 
@@ -384,7 +384,7 @@ def run_table(path, out, as_json, defaults, *, force=False) -> bool:
     n = _species_count(header, defaults)
     rows = len(frame)
     arrays = _inputs(header, frame, defaults, n)
-    points = _point_values(frame, defaults)
+    points = _point_values(frame, defaults, path)
     lines = frame["line"].to_numpy()
     columns = result_columns(n)
     results = {name: np.full(rows, np.nan) for name, _ in columns}
