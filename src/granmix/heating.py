@@ -48,6 +48,18 @@ class WhiteNoise:
         """FT_i = m_i xi0^2, shape (..., N)."""
         return mixture.mass * self.strength
 
+    def fourth_moment_input(self, dim, theta, a2, h2):
+        """Rate of change of <v^4>_i caused by the kicks [velocity^4/time].
+
+        By Ito's rule d<v^4>/dt = 2 (d+2) xi0^2 <v^2> for independent Gaussian kicks of
+        variance xi0^2 dt per component; with h2_i = d xi0^2 (the kicks' d<v^2>/dt) and
+        <v^2>_i = d theta_i/2 that is (d+2) theta_i h2_i, whatever a2_i.
+
+        dim : d; theta : (..., N) 2 T_i/m_i [velocity^2]; a2 : (..., N) Sonine
+        coefficients (unused); h2 : (..., N) d<v^2>_i/dt of the forcing [velocity^2/time].
+        """
+        return (dim + 2.0) * np.asarray(theta) * np.asarray(h2)
+
 
 @dataclass(frozen=True)
 class FreeCooling:
@@ -65,6 +77,13 @@ class FreeCooling:
     def __post_init__(self):
         _positive("temperature", self.temperature)
 
+    def fourth_moment_input(self, dim, theta, a2, h2):
+        """The scaling solution: in units of the thermal speed, free cooling is the
+        Gaussian thermostat with zeta the common cooling rate, so the scaled fourth
+        moment gains (d+2) theta_i (1 + a2_i) h2_i with h2_i = zeta <v^2>_i
+        (see :meth:`GaussianThermostat.fourth_moment_input`) [velocity^4/time]."""
+        return GaussianThermostat.fourth_moment_input(self, dim, theta, a2, h2)
+
 
 @dataclass(frozen=True)
 class GaussianThermostat:
@@ -79,6 +98,18 @@ class GaussianThermostat:
 
     def __post_init__(self):
         _positive("temperature", self.temperature)
+
+    def fourth_moment_input(self, dim, theta, a2, h2):
+        """Rate of change of <v^4>_i caused by the force zeta v [velocity^4/time].
+
+        The force rescales velocities: d<v^2>/dt = zeta <v^2> = h2_i and
+        d<v^4>/dt = 2 zeta <v^4>, with <v^4>_i = d(d+2) theta_i^2 (1 + a2_i)/4, so
+        the input is (d+2) theta_i (1 + a2_i) h2_i.
+
+        dim : d; theta : (..., N) 2 T_i/m_i [velocity^2]; a2 : (..., N) Sonine
+        coefficients; h2 : (..., N) d<v^2>_i/dt of the force [velocity^2/time].
+        """
+        return (dim + 2.0) * np.asarray(theta) * (1.0 + np.asarray(a2)) * np.asarray(h2)
 
 
 @dataclass(frozen=True)
@@ -101,6 +132,11 @@ class ElasticBath:
         if not isinstance(self.bath, (int, np.integer)) or self.bath < 0:
             raise ParameterError(f"bath: must be a species index >= 0, got {self.bath!r}")
 
+    def fourth_moment_input(self, dim, theta, a2, h2):
+        """No forcing on the heated species (zero); the bath species is held at a
+        Maxwellian (a2 = 0), so it has no fourth-moment equation [velocity^4/time]."""
+        return np.zeros(np.shape(h2))
+
 
 @dataclass(frozen=True)
 class Tracer:
@@ -117,6 +153,12 @@ class Tracer:
         _positive("temperature", self.temperature)
         if not isinstance(self.tracer, (int, np.integer)) or self.tracer < 0:
             raise ParameterError(f"tracer: must be a species index >= 0, got {self.tracer!r}")
+
+    def fourth_moment_input(self, dim, theta, a2, h2):
+        """No forcing on the tracer (zero).  The bath species are taken Maxwellian
+        (a2 = 0) at ``temperature``: the tracer's a2 then comes from its collisions
+        with a Gaussian bath alone [velocity^4/time]."""
+        return np.zeros(np.shape(h2))
 
 
 @dataclass(frozen=True)
@@ -151,6 +193,14 @@ class EnergyInput:
                     f"power: expected {mixture.n_species} values, got {arr.shape[-1]}")
             return np.broadcast_to(arr, mixture.batch_shape + arr.shape)
         return np.asarray(self.power(temperatures), dtype=float)
+
+    def fourth_moment_input(self, dim, theta, a2, h2):
+        """Assumed: the energy enters as independent Gaussian velocity kicks (a white
+        noise of species-dependent strength), so the fourth moment gains
+        (d+2) theta_i h2_i, as for :class:`WhiteNoise`.  A forcing that acts otherwise
+        (a drag, a vibrating wall) feeds <v^4> differently; the Sonine closures are
+        then an approximation of this assumption [velocity^4/time]."""
+        return WhiteNoise.fourth_moment_input(self, dim, theta, a2, h2)
 
 
 HEATINGS = {cls.name: cls for cls in

@@ -8,10 +8,10 @@ closed-form special cases (tracer, eq:biben, eq:gamma).
 """
 
 from granmix.theory.balance import collision_frequency, collisional_loss, cooling_rates
-from granmix.theory.steady import METHODS, SteadyState, steady_state
+from granmix.theory.steady import CLOSURES, METHODS, SteadyState, steady_state
 from granmix.theory.transient import Transient, relax, temperature_rates
 
-__all__ = ["steady_state", "SteadyState", "METHODS", "relax", "Transient", "temperature_rates",
+__all__ = ["steady_state", "SteadyState", "METHODS", "CLOSURES", "relax", "Transient", "temperature_rates",
            "collisional_loss", "cooling_rates", "collision_frequency", "temperature_ratio"]
 
 

@@ -44,7 +44,7 @@ from granmix.mixture import Mixture, ParameterError
 from granmix.theory.balance import (binary_loss, collision_frequency, collisional_loss,
                                     energy_loss, loss_coefficients, pair_weight)
 
-__all__ = ["SteadyState", "steady_state", "METHODS", "energy_input", "check_heating"]
+__all__ = ["SteadyState", "steady_state", "METHODS", "CLOSURES", "energy_input", "check_heating"]
 
 #: ln(gamma) range searched by the bracketing method
 LOG_RATIO_RANGE = 30.0
@@ -67,6 +67,9 @@ class SteadyState:
     message : str (single point) or array of str, why not where it failed.
     nfev, nit : function evaluations and iterations (per point for "bracket").
     method : the method used.
+    a2 : (..., N) first Sonine coefficients a2_i = (d/(d+2)) <v^4>/<v^2>^2 - 1
+        (zeros for the Gaussian closure).
+    closure : the closure used (a name of :data:`CLOSURES`).
     """
 
     temperatures: np.ndarray
@@ -79,6 +82,12 @@ class SteadyState:
     method: str
     mixture: Mixture = dataclasses.field(repr=False)
     heating: object = dataclasses.field(repr=False)
+    a2: np.ndarray = None
+    closure: str = "gaussian"
+
+    def __post_init__(self):
+        if self.a2 is None:
+            object.__setattr__(self, "a2", np.zeros(np.shape(self.temperatures)))
 
     @property
     def cooling_rate(self):
@@ -106,6 +115,8 @@ class SteadyState:
             "message": _plain(self.message),
             "nfev": _plain(self.nfev),
             "method": self.method,
+            "closure": self.closure,
+            "a2": _plain(self.a2),
         }
 
 
@@ -148,7 +159,7 @@ def _partner_density(mixture, heating):
 
 
 def steady_state(mixture: Mixture, heating, *, method: str | None = None,
-                 xtol: float = 1e-14) -> SteadyState:
+                 xtol: float = 1e-14, closure: str = "gaussian") -> SteadyState:
     """Steady species temperatures of ``mixture`` under ``heating`` (eq:T1T2).
 
     Parameters
@@ -158,6 +169,10 @@ def steady_state(mixture: Mixture, heating, *, method: str | None = None,
     method : ``"bracket"`` (two species, vectorised), ``"hybrid"`` (N species)
         or None (choose).
     xtol : absolute tolerance on ln(gamma) for ``"bracket"``.
+    closure : a name of :data:`CLOSURES`: ``"gaussian"`` (eq:T1T2, the default),
+        ``"sonine"`` (= ``"sonine-full"``) or ``"sonine-linear"``
+        (:mod:`granmix.theory.sonine`); ``method`` then solves the Gaussian
+        state the Sonine iteration starts from.
 
     Returns
     -------
@@ -165,6 +180,9 @@ def steady_state(mixture: Mixture, heating, *, method: str | None = None,
         Never raises on non-convergence: ``success`` and ``message`` say why.
     """
     check_heating(mixture, heating)
+    if closure not in CLOSURES:
+        raise ParameterError(f"closure: unknown closure {closure!r}; "
+                             f"choose one of {', '.join(CLOSURES)}")
     if method is None:
         method = "bracket" if _bracket_applies(mixture, heating) else "hybrid"
     if method not in METHODS:
@@ -172,7 +190,27 @@ def steady_state(mixture: Mixture, heating, *, method: str | None = None,
     if method == "bracket" and not _bracket_applies(mixture, heating):
         raise ParameterError("method: 'bracket' needs two species and a heating that does not "
                              "depend on the temperatures")
-    return METHODS[method](mixture, heating, xtol=xtol)
+    gaussian = METHODS[method](mixture, heating, xtol=xtol)
+    return CLOSURES[closure](gaussian, closure)
+
+
+def _gaussian_closure(gaussian, name):
+    return gaussian
+
+
+def _sonine_closure(form):
+    def solve(gaussian, name):
+        from granmix.theory.sonine import solve_sonine
+
+        T, a2, zeta, ok, messages, nit = solve_sonine(gaussian.mixture, gaussian.heating,
+                                                      gaussian, form)
+        shape = gaussian.mixture.batch_shape
+        res = _result(gaussian.mixture, gaussian.heating, gaussian.method, shape, T, zeta, ok,
+                      messages, gaussian.nfev, nit)
+        if shape == ():
+            a2 = np.asarray(a2)
+        return dataclasses.replace(res, a2=a2, closure=name)
+    return solve
 
 
 def _bracket_applies(mixture, heating) -> bool:
@@ -395,3 +433,8 @@ def _hybrid_point_unguarded(mixture, heating, xtol):
 
 
 METHODS = {"bracket": _solve_bracket, "hybrid": _solve_hybrid}
+
+#: closures of the moment hierarchy, by name: the Gaussian (eq:T1T2) and the first
+#: Sonine approximation, full (the default "sonine") or linearised in the a2
+CLOSURES = {"gaussian": _gaussian_closure, "sonine": _sonine_closure("full"),
+            "sonine-full": _sonine_closure("full"), "sonine-linear": _sonine_closure("linear")}
