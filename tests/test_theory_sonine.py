@@ -1,0 +1,231 @@
+"""First-Sonine kinetic theory: each result checked by an independent route."""
+
+import math
+
+import numpy as np
+import pytest
+
+from granmix import (ElasticBath, EnergyInput, FreeCooling, GaussianThermostat, Mixture,
+                     ParameterError, Tracer, WhiteNoise)
+from granmix.theory import CLOSURES, collisional_loss, steady_state
+from granmix.theory.sonine import collision_moments
+
+SONINE = ("sonine-linear", "sonine-full")
+
+
+def van_noije_ernst(alpha, dim, heating):
+    """a2 of one species, first Sonine approximation linearised (van Noije and Ernst 1998)."""
+    num = 16 * (1 - alpha) * (1 - 2 * alpha**2)
+    if heating == "white-noise":
+        return num / (73 + 56 * dim - 3 * alpha * (35 + 8 * dim) + 30 * alpha**2 * (1 - alpha))
+    return num / (9 + 24 * dim - alpha * (41 - 8 * dim) + 30 * alpha**2 * (1 - alpha))
+
+
+def sonine2(x, dim):
+    return x * x / 2 - (dim + 2) * x / 2 + dim * (dim + 2) / 8
+
+
+def monte_carlo_terms(rng, dim, m, T, alpha, n_samples):
+    """The four terms (1, a_i, a_j, a_i a_j) of <v^2> and <v^4> gained per unit time by
+    species 0 from collisions with species 1 (unit density, diameter, chi), by sampling:
+    Maxwellian velocities, the Sonine factors S2 as weights, collision vectors uniform on
+    the whole sphere.  Returns (estimates, standard errors, mean |integrand|), each of
+    shape (2, 4)."""
+    th = 2.0 * np.asarray(T) / np.asarray(m)
+    v1 = rng.normal(size=(n_samples, dim)) * math.sqrt(th[0] / 2)
+    v2 = rng.normal(size=(n_samples, dim)) * math.sqrt(th[1] / 2)
+    s = rng.normal(size=(n_samples, dim))
+    s /= np.linalg.norm(s, axis=1)[:, None]
+    sg = np.einsum("ka,ka->k", s, v1 - v2)
+    s1 = sonine2(np.sum(v1**2, 1) / th[0], dim)
+    s2 = sonine2(np.sum(v2**2, 1) / th[1], dim)
+    v1p = v1 - (m[1] / (m[0] + m[1])) * (1 + alpha) * sg[:, None] * s
+    area = 2 * math.pi ** (dim / 2) / math.gamma(dim / 2)
+    est = np.empty((2, 4))
+    err = np.empty((2, 4))
+    size = np.empty((2, 4))
+    for k, power in enumerate((1, 2)):
+        base = area * (sg > 0) * sg * (np.sum(v1p**2, 1) ** power - np.sum(v1**2, 1) ** power)
+        for t, w in enumerate((1.0, s1, s2, s1 * s2)):
+            val = base * w
+            est[k, t] = val.mean()
+            err[k, t] = val.std() / math.sqrt(n_samples)
+            size[k, t] = np.abs(val).mean()
+    return est, err, size
+
+
+@pytest.mark.parametrize("dim", [2, 3, 4])
+def test_exact_moments_equal_their_monte_carlo_integrals(dim):
+    rng = np.random.default_rng(2024 + dim)
+    for m, T, alpha in [((1.0, 4.0), (1.7, 0.3), 0.7), ((3.0, 0.5), (0.5, 1.0), 0.2)]:
+        mix = Mixture.create(list(m), density=[1.0, 1.0], restitution=alpha, dim=dim)
+        est, err, size = monte_carlo_terms(rng, dim, m, T, alpha, 300_000)
+        # each term from collision_moments: a unit a2 on one species at a time
+        exact = np.empty((2, 4))
+        for t, (ai, aj) in enumerate(((0, 0), (1, 0), (0, 1), (1, 1))):
+            # only the 0 <- 1 pair: partner densities (0, 1)
+            m2, m4 = collision_moments(mix, T, [ai, aj], density=[0.0, 1.0])
+            exact[:, t] = m2[0], m4[0]
+        exact[:, 3] -= exact[:, 1] + exact[:, 2] - exact[:, 0]
+        exact[:, 1:3] -= exact[:, :1]
+        assert np.all(np.abs(exact - est) < 5 * err), (exact, est, err)
+        # the check has teeth: a term wrong by half its integrand's mean size shows
+        assert np.all(5 * err < 0.5 * size), err / size
+
+
+def test_gaussian_part_of_the_moments_is_eq_T1T2():
+    mix = Mixture.create([1.0, 3.0, 0.4], [1.0, 1.5, 0.7], [1.0, 0.5, 2.0],
+                         {"11": 0.6, "22": 0.8, "33": 0.9, "12": 0.7, "13": 0.5, "23": 0.95},
+                         dim=3, correlation="bmcsl", packing=0.2)
+    T = np.array([0.7, 1.3, 2.1])
+    m2, _ = collision_moments(mix, T, np.zeros(3))
+    assert np.allclose(-mix.mass * m2 / 3, collisional_loss(mix, T), rtol=1e-13)
+
+
+def test_one_species_second_moment_is_brilliantov_poschel():
+    # mu_2 = sqrt(2 pi)(1 - alpha^2)(1 + 3 a2/16 + 9 a2^2/1024), 3D (Brilliantov and Poschel,
+    # Kinetic Theory of Granular Gases, 2004): the full form keeps the a2^2 term
+    mix = Mixture.create([1.0], restitution=0.7)
+    for a2 in (-0.2, 0.1, 0.4):
+        full = collision_moments(mix, [1.0], [a2])[0][0]
+        lin = collision_moments(mix, [1.0], [a2], form="linear")[0][0]
+        base = collision_moments(mix, [1.0], [0.0])[0][0]
+        assert full / base == pytest.approx(1 + 3 * a2 / 16 + 9 * a2**2 / 1024, rel=1e-13)
+        assert lin / base == pytest.approx(1 + 3 * a2 / 16, rel=1e-13)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("heating", [WhiteNoise(), FreeCooling(), GaussianThermostat()])
+def test_linear_form_reproduces_van_noije_ernst(dim, heating):
+    kind = "white-noise" if isinstance(heating, WhiteNoise) else "free-cooling"
+    for alpha in (0.2, 0.5, 0.8, 0.95):
+        one = steady_state(Mixture.create([1.0], restitution=alpha, dim=dim), heating,
+                           closure="sonine-linear")
+        assert one.success
+        assert one.a2[0] == pytest.approx(van_noije_ernst(alpha, dim, kind), rel=1e-10, abs=1e-13)
+        # mechanically equivalent species of a binary: the same a2, equal temperatures
+        two = steady_state(Mixture.binary(1.0, 1.0, 0.3, alpha, dim=dim), heating,
+                           closure="sonine-linear")
+        assert two.temperature_ratio == pytest.approx(1.0, abs=1e-12)
+        assert np.allclose(two.a2, one.a2[0], rtol=1e-9, atol=1e-13)
+        # the full form departs from the linear one only at second order in a2
+        full = steady_state(Mixture.create([1.0], restitution=alpha, dim=dim), heating,
+                            closure="sonine-full")
+        assert abs(full.a2[0] - one.a2[0]) < 0.5 * one.a2[0] ** 2 + 1e-12
+
+
+@pytest.mark.parametrize("closure", SONINE)
+def test_elastic_limit_has_no_kurtosis(closure):
+    # an elastic species in an elastic bath is exactly Maxwellian at the bath temperature
+    mix = Mixture.binary(4.0, 1.5, 0.7, {"11": 1.0, "22": 1.0, "12": 1.0})
+    res = steady_state(mix, ElasticBath(temperature=2.0), closure=closure)
+    assert res.success and abs(res.temperature_ratio - 1) < 1e-12
+    assert np.all(np.abs(res.a2) < 1e-12)
+    # and a2 vanishes linearly as alpha -> 1 (white noise, one species)
+    a2 = [steady_state(Mixture.create([1.0], restitution=1 - e), WhiteNoise(),
+                       closure=closure).a2[0] for e in (1e-3, 1e-4)]
+    assert abs(a2[1]) < 1e-4 and a2[0] / a2[1] == pytest.approx(10.0, rel=1e-2)
+
+
+@pytest.mark.parametrize("closure", SONINE)
+@pytest.mark.parametrize("heating", [WhiteNoise(), FreeCooling()])
+def test_relabelling_symmetry(closure, heating):
+    alpha = {"11": 0.6, "22": 0.85, "12": 0.75}
+    swapped = {"11": 0.85, "22": 0.6, "12": 0.75}
+    a = steady_state(Mixture.create([1.0, 3.0], [1.0, 1.4], [1.0, 0.5], alpha), heating,
+                     closure=closure)
+    b = steady_state(Mixture.create([3.0, 1.0], [1.4, 1.0], [0.5, 1.0], swapped), heating,
+                     closure=closure)
+    assert a.success and b.success
+    assert a.temperature_ratio * b.temperature_ratio == pytest.approx(1.0, rel=1e-11)
+    assert np.allclose(a.a2, b.a2[::-1], atol=1e-12)
+
+
+@pytest.mark.parametrize("closure", SONINE)
+@pytest.mark.parametrize("heating", [WhiteNoise(), FreeCooling(), ElasticBath(bath=0)])
+def test_three_species_with_two_identical_reduce_to_binary(closure, heating):
+    alpha3 = np.array([[0.7, 0.8, 0.8], [0.8, 0.9, 0.9], [0.8, 0.9, 0.9]])
+    three = Mixture.create([1.0, 5.0, 5.0], [1.0, 2.0, 2.0], [1.0, 0.3, 0.7], alpha3)
+    two = Mixture.create([1.0, 5.0], [1.0, 2.0], [1.0, 1.0], [[0.7, 0.8], [0.8, 0.9]])
+    r3 = steady_state(three, heating, closure=closure)
+    r2 = steady_state(two, heating, closure=closure)
+    assert r3.success and r2.success
+    assert np.allclose(r3.temperatures, r2.temperatures[[0, 1, 1]], rtol=1e-9)
+    assert np.allclose(r3.a2, r2.a2[[0, 1, 1]], atol=1e-10)
+
+
+@pytest.mark.parametrize("closure", SONINE)
+def test_fourth_moment_balance_holds_at_the_solution(closure):
+    # independent check of the solver: <v^4> input of the kicks (Ito) against the
+    # collisional <v^4> loss of each species, from collision_moments directly
+    mix = Mixture.binary(3.0, 1.2, 0.8, {"11": 0.5, "22": 0.8, "12": 0.7}, dim=2)
+    res = steady_state(mix, WhiteNoise(strength=2.0), closure=closure)
+    form = closure.split("-")[1]
+    m2, m4 = collision_moments(mix, res.temperatures, res.a2, form=form)
+    v2 = 2 * res.temperatures / mix.mass  # <v^2> = d T/m, d = 2
+    assert np.allclose(m2, -2 * 2.0, rtol=1e-10)
+    assert np.allclose(m4, -2 * (2 + 2) * 2.0 * v2, rtol=1e-10)
+
+
+def test_sonine_closure_vectorises_and_matches_points():
+    alphas = np.array([0.3, 0.6, 0.9])
+    mr = np.array([[0.5], [4.0]])
+    batch = steady_state(Mixture.binary(mr, 1.5, 1.0, alphas), FreeCooling(), closure="sonine")
+    assert batch.a2.shape == (2, 3, 2) and batch.success.all()
+    for i, j in np.ndindex(2, 3):
+        one = steady_state(Mixture.binary(mr[i, 0], 1.5, 1.0, alphas[j]), FreeCooling(),
+                           closure="sonine")
+        assert one.temperature_ratio == pytest.approx(batch.temperature_ratio[i, j], rel=1e-10)
+        assert np.allclose(one.a2, batch.a2[i, j], atol=1e-11)
+
+
+def test_hybrid_and_bracket_start_agree():
+    mix = Mixture.binary(2.0, 1.3, 0.6, 0.7)
+    a = steady_state(mix, WhiteNoise(), closure="sonine", method="bracket")
+    b = steady_state(mix, WhiteNoise(), closure="sonine", method="hybrid")
+    assert a.temperature_ratio == pytest.approx(b.temperature_ratio, rel=1e-10)
+
+
+def test_gaussian_closure_is_unchanged_with_zero_a2():
+    mix = Mixture.binary(3.6, 1.0, 1.0, 0.85)
+    a = steady_state(mix, WhiteNoise())
+    b = steady_state(mix, WhiteNoise(), closure="gaussian")
+    assert a.temperature_ratio == b.temperature_ratio and np.all(b.a2 == 0)
+    assert set(CLOSURES) >= {"gaussian", "sonine", "sonine-linear", "sonine-full"}
+
+
+def test_energy_input_equal_to_white_noise():
+    mix = Mixture.binary(2.5, 1.0, 1.0, 0.7)
+    a = steady_state(mix, WhiteNoise(strength=1.5), closure="sonine")
+    b = steady_state(mix, EnergyInput(power=tuple(1.5 * mix.mass)), closure="sonine")
+    c = steady_state(mix, EnergyInput(power=lambda T: 1.5 * mix.mass), closure="sonine")
+    for r in (b, c):
+        assert np.allclose(r.temperatures, a.temperatures, rtol=1e-10)
+        assert np.allclose(r.a2, a.a2, atol=1e-12)
+
+
+def test_tracer_in_a_maxwellian_bath():
+    # tracer equations alone: its density does not matter and the bath keeps a2 = 0
+    for dr in (0.5, 3.0):
+        r = steady_state(Mixture.binary(2.0, 1.0, dr, {"11": 0.3, "22": 0.9, "12": 0.6}),
+                         Tracer(), closure="sonine")
+        assert r.success and r.a2[1] == 0.0
+        ref = steady_state(Mixture.binary(2.0, 1.0, 1.0, {"11": 0.3, "22": 0.9, "12": 0.6}),
+                           Tracer(), closure="sonine")
+        assert r.temperature_ratio == pytest.approx(ref.temperature_ratio, rel=1e-12)
+        assert r.a2[0] == pytest.approx(ref.a2[0], abs=1e-13)
+
+
+def test_free_cooling_one_material_against_dsmc():
+    # 3D, sigma2/sigma1 = 2, m2/m1 = 8, n1 = n2, alpha = 0.8: granmix DSMC 0.7386 +- 0.0005,
+    # small grains a2 = -0.036 (reference notes); the Gaussian theory gives 0.7235
+    mix = Mixture.binary(8.0, 2.0, 1.0, 0.8)
+    g = steady_state(mix, FreeCooling())
+    s = steady_state(mix, FreeCooling(), closure="sonine")
+    assert abs(s.temperature_ratio - 0.7386) < 0.006 < abs(g.temperature_ratio - 0.7386) - 0.008
+    assert s.a2[0] == pytest.approx(-0.036, rel=0.4)
+
+
+def test_unknown_closure_is_a_parameter_error():
+    with pytest.raises(ParameterError, match="closure"):
+        steady_state(Mixture.binary(2.0), WhiteNoise(), closure="sonnine")
