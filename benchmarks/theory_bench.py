@@ -3,7 +3,9 @@
 Prints the time for N binary parameter points (white noise, random mass and
 size ratios, compositions and restitution coefficients) solved in one
 vectorised call, the time for a loop of brentq over the same points, their
-ratio, and the largest difference between the two (must be < 1e-10).
+ratio, and the largest difference between the two (must be < 1e-10).  Then the
+same points with the first-Sonine closure (``closure="sonine"``), timed against
+the Gaussian solver in the same run (target: 100,000 points in at most 2 s).
 
     python benchmarks/theory_bench.py [--points 100000] [--loop-points 100000]
 """
@@ -28,12 +30,12 @@ def random_points(n, seed=2002):
                 a22=rng.uniform(0.3, 1.0, n), a12=rng.uniform(0.3, 1.0, n))
 
 
-def vectorised(p):
+def vectorised(p, closure="gaussian"):
     alpha = np.empty(p["a11"].shape + (2, 2))
     alpha[:, 0, 0], alpha[:, 1, 1] = p["a11"], p["a22"]
     alpha[:, 0, 1] = alpha[:, 1, 0] = p["a12"]
     m = Mixture.binary(p["mass_ratio"], p["size_ratio"], p["density_ratio"], alpha)
-    return steady_state(m, WhiteNoise())
+    return steady_state(m, WhiteNoise(), closure=closure)
 
 
 def loop(p, count):
@@ -68,6 +70,17 @@ def main():
                                           else f" (extrapolated from {count} points)"))
     print(f"speed-up: {t_loop / t_vec:.1f}x")
     print(f"max |gamma_vectorised - gamma_brentq|: {diff:.2e} (required < 1e-10)")
+    vectorised({k: v[:10] for k, v in p.items()}, "sonine")  # warm-up
+    for closure in ("sonine", "sonine-linear"):
+        t0 = time.perf_counter()
+        son = vectorised(p, closure)
+        t_son = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        vectorised(p)
+        t_gauss = time.perf_counter() - t0
+        print(f"{closure}: {t_son:.3f} s ({np.count_nonzero(son.success)} succeeded, "
+              f"{np.max(son.nit)} Newton iterations at most); Gaussian in the same run "
+              f"{t_gauss:.3f} s; ratio sonine/gaussian {t_son / t_gauss:.1f}")
 
 
 if __name__ == "__main__":
