@@ -15,7 +15,7 @@ from granmix.atomic import atomic_write_text
 from granmix.cli.options import (CHI_CHOICES, HEATING_CHOICES, dump_json, heating_from_options,
                                  mixture_from_options, species_options)
 from granmix.mixture import Mixture, ParameterError
-from granmix.theory import steady_state
+from granmix.theory import CLOSURES, steady_state
 
 #: columns of a ``--table`` file; every one is optional
 TABLE_COLUMNS = ("dim", "m1", "m2", "sigma1", "sigma2", "n1", "n2", "alpha11", "alpha22",
@@ -31,8 +31,12 @@ RESULT_COLUMNS = ("temperature_ratio", "T1", "T2", "success")
 @click.option("--out", "out", type=click.Path(dir_okay=False), default=None,
               help="With --table: write the results here (default: standard output).")
 @click.option("--json", "as_json", is_flag=True, help="JSON output (JSON lines with --table).")
+@click.option("--closure", "closure", type=click.Choice(list(CLOSURES)), default="gaussian",
+              show_default=True,
+              help="Moment closure: the paper's Gaussian theory or the first Sonine "
+                   "approximation (prints each species' kurtosis a2).")
 def ratio(dim, mass, diameter, density, alpha, chi, packing, heating, noise, temperature, bath,
-          tracer, table, out, as_json):
+          tracer, table, out, as_json, closure):
     """Steady temperatures of each species and their ratio gamma = T1/T2.
 
     Solves the Gaussian energy balance eq:T1T2 of Barrat and Trizac (2002)
@@ -43,14 +47,14 @@ def ratio(dim, mass, diameter, density, alpha, chi, packing, heating, noise, tem
     if table is not None:
         defaults = dict(dim=dim, mass=mass, diameter=diameter, density=density, alpha=alpha,
                         chi=chi, packing=packing, heating=heating, noise=noise,
-                        temperature=temperature, bath=bath, tracer=tracer)
+                        temperature=temperature, bath=bath, tracer=tracer, closure=closure)
         _run_table(table, out, as_json, defaults)
         return
     if out is not None:
         raise ParameterError("out: --out goes with --table")
     mixture = mixture_from_options(dim, mass, diameter, density, alpha, chi, packing)
     heat = heating_from_options(heating, noise, temperature, bath, tracer, mixture.n_species)
-    result = steady_state(mixture, heat)
+    result = steady_state(mixture, heat, closure=closure)
     if as_json:
         payload = result.to_dict()
         payload["inputs"] = {"heating": heating, "noise": noise, "temperature": temperature,
@@ -70,12 +74,16 @@ def _readable(mixture, heating_name, heating, result) -> str:
     lines = [f"granmix ratio: d = {mixture.dim}, heating {heating_name}, "
              f"chi {mixture.correlation if isinstance(mixture.correlation, str) else 'explicit'}, "
              f"packing fraction {float(mixture.packing):.6g}"]
+    sonine = result.closure != "gaussian"
+    if sonine:
+        lines[0] += f", closure {result.closure}"
     lines.append(f"{'species':>7} {'mass':>10} {'diameter':>10} {'density':>10} "
-                 f"{'T_i':>14} {'zeta_i':>14}")
+                 f"{'T_i':>14} {'zeta_i':>14}" + (f" {'a2_i':>12}" if sonine else ""))
     for i in range(mixture.n_species):
         lines.append(f"{i + 1:>7} {mixture.mass[i]:>10.5g} {mixture.diameter[i]:>10.5g} "
                      f"{mixture.density[i]:>10.5g} {result.temperatures[i]:>14.8g} "
-                     f"{result.cooling_rates[i]:>14.8g}")
+                     f"{result.cooling_rates[i]:>14.8g}"
+                     + (f" {result.a2[i]:>12.6g}" if sonine else ""))
     lines.append(f"temperature ratio T1/T2 = {result.temperature_ratio:.10g}")
     if heating_name == "free-cooling":
         lines.append(f"common cooling rate zeta = {float(result.cooling_rate):.10g} "
@@ -170,7 +178,7 @@ def _run_table(path, out, as_json, defaults):
                                         defaults["bath"], defaults["tracer"], 2)
         except ParameterError as exc:
             raise ParameterError(_locate_error(exc, arr, dim, chi, packing, idx, path)) from None
-        result = steady_state(mixture, heat)
+        result = steady_state(mixture, heat, closure=defaults.get("closure", "gaussian"))
         ratio[idx] = result.temperature_ratio
         temps[idx] = result.temperatures
         success[idx] = result.success
