@@ -32,6 +32,8 @@ from granmix.figures.points import (DSMCSettings, PointResult, compute_points, d
                                     run_point)
 from granmix.figures.specs import FEITOSA_MENON, WILDMAN_PARKER, build_figures
 from granmix.figures.table import write_csv
+from granmix.figures.validity import (A2_THRESHOLD, A2_TOLERANCE, CLOSURES_DRAWN, a2_agreement,
+                                      closure_stats, departures, figure7, figure8)
 from granmix.mixture import ParameterError
 
 __all__ = ["reproduce", "Reproduction", "QUOTED", "Quoted", "agreement", "QUICK_DSMC",
@@ -129,6 +131,7 @@ class Reproduction:
     quoted: list = field(default_factory=list)  # dicts, one per QUOTED row
     settings: DSMCSettings | None = None
     workers: int = 1
+    departures: list = field(default_factory=list)  # one row per DSMC point, both closures
 
     @property
     def n_cached(self) -> int:
@@ -210,6 +213,11 @@ def reproduce(out=DEFAULT_OUT, *, quick: bool = False, cache_dir=None, use_cache
         run.files.append(write_csv(spec, out))
         run.files.extend(save_figure(spec, out))
         say(f"wrote {spec.stem}.png/.pdf/.csv")
+    run.departures = departures(run.points) if run.points else []
+    if run.departures:
+        run.files.extend(figure7(run.departures, out))
+        run.files.extend(figure8(run.departures, out))
+        say("wrote fig7_dsmc_minus_theory and fig8_kurtosis .png/.pdf/.csv")
     run.timings["drawing_s"] = time.perf_counter() - t0
 
     run.quoted = _quoted_rows(run.points)
@@ -397,6 +405,7 @@ def _dsmc_section(run: Reproduction, specs) -> list[str]:
     if pairs:
         n, e, d, z = stats(pairs)
         lines.append(f"| quoted cases | {n} | {e:.4f} | {d:.4f} | {z:.1f} |")
+    lines += _closure_section(run, specs)
     if worst:
         lines += ["", "Largest departure in each figure, with the DSMC kurtosis a2 of each "
                   "species (0 for a Gaussian):", ""]
@@ -418,6 +427,35 @@ def _dsmc_section(run: Reproduction, specs) -> list[str]:
     return lines
 
 
+def _closure_section(run: Reproduction, specs) -> list[str]:
+    """Per figure, the largest and median |DSMC - theory| and |z| of each closure."""
+    rows = {r["case"]: r for r in run.departures}
+    if not rows:
+        return []
+    lines = ["", "Both theories against DSMC (gaussian: eq:T1T2 as in the paper; sonine: the "
+             "first Sonine approximation, `closure=\"sonine\"`, docs/sonine.md); "
+             "figures 7 and 8 draw these departures and the kurtoses:", "",
+             "| figure | points | closure | largest abs(DSMC - theory) | median | "
+             "largest abs(z) | median abs(z) |", "| --- | --- | --- | --- | --- | --- | --- |"]
+    groups = [(str(spec.number), [rows[d.case] for _, c in spec.curves() for d in c.dsmc
+                                  if d.case in rows]) for spec in specs]
+    groups.append(("quoted cases", [rows[q.case] for q in QUOTED if q.case in rows]))
+    groups.append(("all points", list(rows.values())))
+    for name, sub in groups:
+        sub = list({id(r): r for r in sub}.values())
+        if not sub:
+            continue
+        for closure in CLOSURES_DRAWN:
+            st = closure_stats(sub, closure)
+            lines.append(f"| {name} | {st['n']} | {closure} | {st['max_diff']:.4f} | "
+                         f"{st['median_diff']:.4f} | {st['max_z']:.1f} | {st['median_z']:.1f} |")
+    n, good, worst = a2_agreement(rows.values())
+    lines += ["", f"Kurtosis: of the {n} species-points with abs(a2_DSMC) > {A2_THRESHOLD}, "
+              f"{good} have the first-Sonine a2 within {A2_TOLERANCE:.0%} of DSMC (largest "
+              f"relative departure {worst:.0%}).", ""]
+    return lines
+
+
 def _describe(case: Case) -> str:
     a = (case.alpha11, case.alpha22, case.alpha12)
     alpha = (f"alpha = {a[0]:g}" if a[0] == a[1] == a[2] else
@@ -431,7 +469,14 @@ def _files_section(run: Reproduction, specs) -> list[str]:
     lines = ["## Figures", ""]
     for spec in specs:
         lines.append(f"- **Figure {spec.number}** (`{spec.stem}.png`, `.pdf`, `.csv`): "
-                     f"{spec.title}. {spec.caption}")
+                     f"{spec.title}. {spec.caption} Thin red lines: the first-Sonine theory.")
+    if run.departures:
+        lines += ["- **Figure 7** (`fig7_dsmc_minus_theory.png`, `.pdf`, `.csv`): DSMC minus "
+                  "theory for the Gaussian (open circles) and first-Sonine (red squares) "
+                  "theories, against alpha11 (top) and m2/m1 (bottom), one column per heating.",
+                  "- **Figure 8** (`fig8_kurtosis.png`, `.pdf`, `.csv`): the first-Sonine a2 "
+                  "of each species against the DSMC kurtosis (filled: species 1, open: "
+                  f"species 2; grey band: within {A2_TOLERANCE:.0%})."]
     lines += ["", "## Timings", "",
               f"theory {t.get('theory_s', 0):.1f} s, DSMC {t.get('dsmc_s', 0):.1f} s, "
               f"drawing {t.get('drawing_s', 0):.1f} s, total {t.get('total_s', 0):.1f} s "

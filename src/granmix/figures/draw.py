@@ -1,6 +1,7 @@
 """Drawing a :class:`FigureSpec` with matplotlib (Agg canvas, no pyplot state).
 
-Curves are black or grey with distinct dash patterns; DSMC results are
+Curves are black or grey with distinct dash patterns (the paper's Gaussian
+theory); the first-Sonine theory is a thin red line over each; DSMC results are
 symbols with error bars; experimental points are stars, measured ranges bars.
 The files carry no creation date, so that the same data give the same bytes.
 """
@@ -14,9 +15,9 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from granmix.figures.model import FigureSpec
+from granmix.figures.model import SONINE_STYLE, FigureSpec
 
-__all__ = ["draw", "save"]
+__all__ = ["draw", "save", "write_figure"]
 
 PANEL_SIZE = (4.6, 3.6)  # inches per panel
 
@@ -32,6 +33,9 @@ def draw(spec: FigureSpec) -> Figure:
             style = {"linewidth": 1.4, **curve.style}
             y = np.where(curve.success, curve.gamma, np.nan)
             ax.plot(curve.x, y, label=curve.label, gid=curve.name, **style)
+            if curve.gamma_sonine is not None:
+                ys = np.where(curve.success_sonine, curve.gamma_sonine, np.nan)
+                ax.plot(curve.x, ys, linestyle=style.get("linestyle", "-"), **SONINE_STYLE)
             if curve.dsmc:
                 xs = np.array([d.x for d in curve.dsmc])
                 ys = np.array([d.gamma for d in curve.dsmc])
@@ -90,18 +94,22 @@ def _legend_entries(ax, panel):
         out.append((Line2D([], [], color="0.0", linestyle="none", marker="x"), "granmix DSMC"))
     if dsmc_shown:
         out.insert(0, (Line2D([], [], linestyle="none"), "lines: theory, symbols: DSMC"))
+    if any(c.gamma_sonine is not None for c in panel.curves):
+        out.append((Line2D([], [], **SONINE_STYLE), "first-Sonine theory"))
     return [h for h, _ in out], [lab for _, lab in out]
 
 
 def save(spec: FigureSpec, out_dir) -> list[Path]:
     """Write ``<stem>.png`` (150 dpi) and ``<stem>.pdf`` into ``out_dir``."""
+    return write_figure(draw(spec), out_dir, spec.stem)
+
+
+def write_figure(fig: Figure, out_dir, stem: str) -> list[Path]:
+    """Write a matplotlib Figure as ``<stem>.png`` (150 dpi) and ``<stem>.pdf``."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    fig = draw(spec)
-    paths = []
-    png = out_dir / f"{spec.stem}.png"
-    pdf = out_dir / f"{spec.stem}.pdf"
+    png = out_dir / f"{stem}.png"
+    pdf = out_dir / f"{stem}.pdf"
     fig.savefig(png, dpi=150, metadata={"Software": None})
     fig.savefig(pdf, metadata={"CreationDate": None, "Producer": None, "Creator": None})
-    paths += [png, pdf]
-    return paths
+    return [png, pdf]

@@ -24,7 +24,13 @@ from granmix.theory import steady_state
 
 __all__ = ["Case", "Curve", "Panel", "FigureSpec", "Experiment", "Band", "DSMCValue",
            "HEATING_NAMES", "alpha_matrix", "binary_mixture", "heating_object",
-           "theory_gamma", "eq_biben_gamma", "biben_epsilon"]
+           "theory_gamma", "theory_state", "eq_biben_gamma", "biben_epsilon", "SONINE",
+           "SONINE_STYLE"]
+
+#: the closure of the second theory curve drawn on every figure
+SONINE = "sonine"
+#: its line style: thin, red, over the paper's Gaussian curves
+SONINE_STYLE = {"color": "tab:red", "linewidth": 0.8, "alpha": 0.9}
 
 #: the heatings the figures use, by command-line name
 HEATING_NAMES = ("white-noise", "free-cooling", "elastic-bath")
@@ -60,21 +66,32 @@ def binary_mixture(mass_ratio, size_ratio, density_ratio, alpha11, alpha22, alph
     return Mixture.binary(mr, sr, dr, np.array(alpha), dim=3, correlation="boltzmann")
 
 
-def theory_gamma(heating: str, mass_ratio, size_ratio=1.0, density_ratio=1.0,
-                 alpha11=1.0, alpha22=1.0, alpha12=1.0):
-    """gamma = T1/T2 from the Gaussian energy balance (eq:T1T2), vectorised.
+def theory_state(heating: str, mass_ratio, size_ratio=1.0, density_ratio=1.0,
+                 alpha11=1.0, alpha22=1.0, alpha12=1.0, closure: str = "gaussian"):
+    """``(gamma, success, a2)`` of the kinetic theory with ``closure``, vectorised
+    (a2: (..., 2), zeros for the Gaussian closure).
 
-    Returns ``(gamma, success)`` arrays.  Where all three coefficients are 1
-    (elastic) the solver reports no steady state for white noise (nothing
-    dissipates); gamma is then the equipartition value 1 and counts as found.
+    Where all three coefficients are 1 (elastic) the solver reports no steady
+    state for white noise (nothing dissipates); gamma is then the equipartition
+    value 1 (a2 = 0) and counts as found.
     """
     mix = binary_mixture(mass_ratio, size_ratio, density_ratio, alpha11, alpha22, alpha12)
-    state = steady_state(mix, heating_object(heating))
+    state = steady_state(mix, heating_object(heating), closure=closure)
     gamma = np.asarray(state.temperature_ratio, dtype=float)
     ok = np.asarray(state.success, dtype=bool)
     elastic = np.all(mix.restitution == 1.0, axis=(-1, -2))
     gamma = np.where(elastic & ~ok, 1.0, gamma)
-    return gamma, ok | elastic
+    a2 = np.where((elastic & ~ok)[..., None], 0.0, np.asarray(state.a2, dtype=float))
+    return gamma, ok | elastic, a2
+
+
+def theory_gamma(heating: str, mass_ratio, size_ratio=1.0, density_ratio=1.0,
+                 alpha11=1.0, alpha22=1.0, alpha12=1.0, closure: str = "gaussian"):
+    """gamma = T1/T2 from the kinetic theory (default: the Gaussian energy balance,
+    eq:T1T2), vectorised.  Returns ``(gamma, success)`` arrays (see :func:`theory_state`)."""
+    gamma, ok, _ = theory_state(heating, mass_ratio, size_ratio, density_ratio, alpha11,
+                                alpha22, alpha12, closure)
+    return gamma, ok
 
 
 def biben_epsilon(size_ratio, density_ratio):
@@ -142,10 +159,15 @@ class Case:
     def heating_object(self):
         return heating_object(self.heating)
 
-    def theory(self) -> float:
-        gamma, _ = theory_gamma(self.heating, self.mass_ratio, self.size_ratio,
-                                self.density_ratio, self.alpha11, self.alpha22, self.alpha12)
-        return float(gamma)
+    def theory(self, closure: str = "gaussian") -> float:
+        return float(self.theory_state(closure)[0])
+
+    def theory_state(self, closure: str = "gaussian"):
+        """(gamma, success, a2) of the theory with ``closure`` at this point."""
+        gamma, ok, a2 = theory_state(self.heating, self.mass_ratio, self.size_ratio,
+                                     self.density_ratio, self.alpha11, self.alpha22,
+                                     self.alpha12, closure)
+        return float(gamma), bool(ok), tuple(float(a) for a in a2)
 
 
 PARAM_NAMES = ("mass_ratio", "size_ratio", "density_ratio", "alpha11", "alpha22", "alpha12")
@@ -182,6 +204,9 @@ class Curve:
     dsmc_style: dict = field(default_factory=dict)
     gamma: np.ndarray | None = None
     success: np.ndarray | None = None
+    gamma_sonine: np.ndarray | None = None  # the first-Sonine theory (closure SONINE)
+    success_sonine: np.ndarray | None = None
+    a2_sonine: np.ndarray | None = None
     extra: dict = field(default_factory=dict)  # more columns of theory values (same x)
     dsmc: list = field(default_factory=list)
 
@@ -200,6 +225,8 @@ class Curve:
     def compute(self) -> Curve:
         p = self.param_arrays(self.x)
         self.gamma, self.success = theory_gamma(self.heating, **p)
+        self.gamma_sonine, self.success_sonine, self.a2_sonine = theory_state(
+            self.heating, **p, closure=SONINE)
         return self
 
     def cases(self) -> list[Case]:

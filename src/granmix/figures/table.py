@@ -8,7 +8,8 @@ gamma, gamma_err, gamma_low, gamma_high, success,
 particles, collisions, seed, a2_1, a2_2, note
 
 kind is ``theory`` (the Gaussian energy balance, eq:T1T2 solved by
-:func:`granmix.theory.steady_state`), ``eq:biben`` (figure 1: the cubic
+:func:`granmix.theory.steady_state`), ``sonine`` (the first-Sonine theory,
+``closure="sonine"``, with its predicted a2_1, a2_2), ``eq:biben`` (figure 1: the cubic
 solved on its own), ``dsmc`` (granmix DSMC, gamma_err one standard error),
 ``experiment`` (points read from the paper's text; gamma_low/high their
 range) or ``range`` (a measured range, gamma_low to gamma_high).
@@ -52,6 +53,13 @@ def rows(spec: FigureSpec):
                    **{k: _num(params[k][i]) for k in PARAM_NAMES},
                    "gamma": _num(curve.gamma[i]), "success": str(bool(curve.success[i]))}
             yield row
+        if curve.gamma_sonine is not None:
+            for i, x in enumerate(curve.x):
+                yield {**base, "kind": "sonine", "x": _num(x),
+                       **{k: _num(params[k][i]) for k in PARAM_NAMES},
+                       "gamma": _num(curve.gamma_sonine[i]),
+                       "success": str(bool(curve.success_sonine[i])),
+                       "a2_1": _num(curve.a2_sonine[i][0]), "a2_2": _num(curve.a2_sonine[i][1])}
         if curve.heating == "elastic-bath":
             cubic = eq_biben_gamma(params["alpha11"], params["mass_ratio"],
                                    biben_epsilon(params["size_ratio"], params["density_ratio"]))
