@@ -170,7 +170,7 @@ def steady_state(mixture: Mixture, heating, *, method: str | None = None,
         or None (choose).
     xtol : absolute tolerance on ln(gamma) for ``"bracket"``.
     closure : a name of :data:`CLOSURES`: ``"gaussian"`` (eq:T1T2, the default),
-        ``"sonine"`` (= ``"sonine-full"``) or ``"sonine-linear"``
+        ``"sonine"`` (= ``"sonine-linear"``) or ``"sonine-full"``
         (:mod:`granmix.theory.sonine`); ``method`` then solves the Gaussian
         state the Sonine iteration starts from.
 
@@ -435,6 +435,7 @@ def _hybrid_point_unguarded(mixture, heating, xtol):
 METHODS = {"bracket": _solve_bracket, "hybrid": _solve_hybrid}
 
 #: closures of the moment hierarchy, by name: the Gaussian (eq:T1T2) and the first
-#: Sonine approximation, full (the default "sonine") or linearised in the a2
-CLOSURES = {"gaussian": _gaussian_closure, "sonine": _sonine_closure("full"),
+#: Sonine approximation, linearised in the a2 ("sonine", the closer of the two forms to
+#: DSMC over the reproduction's points, docs/sonine.md) or full
+CLOSURES = {"gaussian": _gaussian_closure, "sonine": _sonine_closure("linear"),
             "sonine-full": _sonine_closure("full"), "sonine-linear": _sonine_closure("linear")}
