@@ -86,13 +86,16 @@ def figure7(rows, out_dir) -> list[Path]:
                 ax.errorbar(x, y, yerr=e, linestyle="none", markersize=4, capsize=1.5,
                             elinewidth=0.7, label=closure, **style)
             ax.axhline(0.0, color="0.5", linewidth=0.7)
-            if log:
+            if not sub:
+                ax.text(0.5, 0.5, "no DSMC points", ha="center", transform=ax.transAxes)
+            elif log:
                 ax.set_xscale("log")
             ax.set_xlabel(f"{xname} (dimensionless)")
             ax.set_ylabel(r"$\gamma_{DSMC} - \gamma_{theory}$")
             ax.set_title(f"{heating} ({len(sub)} points)", fontsize=10)
             ax.grid(True, color="0.88", linewidth=0.6)
-            ax.legend(fontsize=8, frameon=False)
+            if sub:
+                ax.legend(fontsize=8, frameon=False)
     paths = write_figure(fig, out_dir, FIG7_STEM)
     paths.append(_write_rows(rows, out_dir, FIG7_STEM))
     return paths
