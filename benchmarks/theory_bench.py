@@ -71,16 +71,20 @@ def main():
     print(f"speed-up: {t_loop / t_vec:.1f}x")
     print(f"max |gamma_vectorised - gamma_brentq|: {diff:.2e} (required < 1e-10)")
     vectorised({k: v[:10] for k, v in p.items()}, "sonine")  # warm-up
-    for closure in ("sonine", "sonine-linear"):
-        t0 = time.perf_counter()
+    # CPU time of this process as well as wall time: on a shared machine the former is
+    # what one core spends
+    for closure in ("sonine", "sonine-full"):
+        t0, c0 = time.perf_counter(), time.process_time()
         son = vectorised(p, closure)
-        t_son = time.perf_counter() - t0
-        t0 = time.perf_counter()
+        t_son, c_son = time.perf_counter() - t0, time.process_time() - c0
+        t0, c0 = time.perf_counter(), time.process_time()
         vectorised(p)
-        t_gauss = time.perf_counter() - t0
-        print(f"{closure}: {t_son:.3f} s ({np.count_nonzero(son.success)} succeeded, "
-              f"{np.max(son.nit)} Newton iterations at most); Gaussian in the same run "
-              f"{t_gauss:.3f} s; ratio sonine/gaussian {t_son / t_gauss:.1f}")
+        t_gauss, c_gauss = time.perf_counter() - t0, time.process_time() - c0
+        print(f"{closure}: {t_son:.3f} s wall, {c_son:.3f} s CPU "
+              f"({np.count_nonzero(son.success)} succeeded, {np.max(son.nit)} Newton iterations "
+              f"at most; target 100,000 points in at most 2 s); Gaussian in the same run "
+              f"{t_gauss:.3f} s wall, {c_gauss:.3f} s CPU; ratio sonine/gaussian "
+              f"{t_son / t_gauss:.1f} (wall), {c_son / c_gauss:.1f} (CPU)")
 
 
 if __name__ == "__main__":

@@ -156,133 +156,36 @@ def sonine_residuals(theta, a2, weight, b, dim, heating, h2_forced, x, form):
     nu = np.sum(weight * np.sqrt(theta[..., :, None] + theta[..., None, :]), axis=-1)
     cooling = isinstance(heating, (FreeCooling, GaussianThermostat))
     if cooling:
-        h2 = -m2
-        zeta = h2 / theta
+        zeta = -m2 / theta
         res2 = (zeta - zeta[..., -1:]) / nu
-        h2_parts = (-m2_gauss, -(m2 - m2_gauss))
     else:
-        h2 = h2_forced
-        res2 = (m2 + h2) / (nu * theta)
-        h2_parts = (h2, np.zeros_like(h2))
-    if form == "linear":
-        h4 = (heating.fourth_moment_input(dim, theta, a2, h2_parts[0])
-              + heating.fourth_moment_input(dim, theta, np.zeros_like(a2), h2_parts[1]))
-    else:
-        h4 = heating.fourth_moment_input(dim, theta, a2, h2)
-    res4 = (m4 + h4) / (nu * theta * theta)
+        res2 = (m2 + h2_forced) / (nu * theta)
+    res4 = (m4 + _h4(heating, dim, theta, a2, m2, m2_gauss, form)) / (nu * theta * theta)
     return np.concatenate([res2, res4], axis=-1)
 
 
-def _fourth_residual(k, theta, a2, nu, heating, dim, form):
-    """Fourth-moment balances (..., N) at fixed temperatures, with the second-moment
-    balance h2_i = -M2_i used for the heating's input (true at the steady state)."""
-    m2, m4, m2_gauss = _moments_of_terms(k, a2, form)
-    if form == "linear":
-        h4 = (heating.fourth_moment_input(dim, theta, a2, -m2_gauss)
-              + heating.fourth_moment_input(dim, theta, np.zeros_like(a2), m2_gauss - m2))
-    else:
-        h4 = heating.fourth_moment_input(dim, theta, a2, -m2)
-    return (m4 + h4) / (nu * theta * theta), m2
-
-
 def _h4(heating, dim, theta, a2, m2, m2_gauss, form):
-    """The heating's fourth-moment input with h2_i = -M2_i (the second-moment balance);
-    linearised in a2 for the linear form."""
+    """The heating's fourth-moment input with h2_i = -M2_i (the second-moment balance,
+    true at the steady state); linearised in a2 for the linear form."""
     if form == "linear":
         return (heating.fourth_moment_input(dim, theta, a2, -m2_gauss)
                 + heating.fourth_moment_input(dim, theta, np.zeros_like(a2), m2_gauss - m2))
     return heating.fourth_moment_input(dim, theta, a2, -m2)
 
 
-def _fourth_residual(k, theta, a2, nu, heating, dim, form):
-    """Fourth-moment balances (..., N) at fixed temperatures, with the second-moment
-    balance h2_i = -M2_i used for the heating's input (true at the steady state)."""
-    m2, m4, m2_gauss = _moments_of_terms(k, a2, form)
-    return (m4 + _h4(heating, dim, theta, a2, m2, m2_gauss, form)) / (nu * theta * theta), m2
+def _heating_factors(heating, dim):
+    """(g0, g1) with the heating's fourth-moment input h4 = theta (g0 + g1 a2) h2."""
+    one = np.ones(1)
+    g0 = float(heating.fourth_moment_input(dim, one, np.zeros(1), one)[0])
+    g1 = float(heating.fourth_moment_input(dim, one, one, one)[0]) - g0
+    return g0, g1
 
 
-def _maps():
-    """(species, term, monomial) maps of the pair terms (1, a_i, a_j, a_i a_j) of the like
-    and unlike pairs onto the monomials (1, a0, a1, a0^2, a0 a1, a1^2)."""
-    like = np.zeros((2, 4, 6))
-    cross = np.zeros((2, 4, 6))
-    for t, k in enumerate((0, 1, 1, 3)):
-        like[0, t, k] = 1.0
-    for t, k in enumerate((0, 2, 2, 5)):
-        like[1, t, k] = 1.0
-    for t, k in enumerate((0, 1, 2, 4)):
-        cross[0, t, k] = 1.0
-    for t, k in enumerate((0, 2, 1, 4)):
-        cross[1, t, k] = 1.0
-    return like, cross
-
-
-_LIKE_MAP, _CROSS_MAP = _maps()
-
-
-class _BinaryTables:
-    """Per point of a binary batch: the moment polynomials with b_ij inserted, constant
-    for the like pairs (lam = 1/2), polynomials in lam for the unlike pairs."""
-
-    def __init__(self, w, b, dim, form):
-        c = _sonine_moments.coefficients(dim)
-        if form == "linear":
-            c[:, 3] = 0.0
-        _, _, self.b_d = _tables(dim)
-        bp = b[..., None] ** np.arange(c.shape[3])            # (S, 2, 2, Q)
-        lam_half = 0.5 ** np.arange(c.shape[2])
-        self_c = np.einsum("mtpq,p->mtq", c, lam_half)
-        self.like = np.stack([bp[:, i, i] @ self_c.reshape(-1, c.shape[3]).T
-                              for i in range(2)], axis=1).reshape(-1, 2, 2, 4)
-        flat = c.transpose(3, 2, 0, 1).reshape(c.shape[3], -1)  # (Q, P*2*4)
-        npow = c.shape[2]
-        # (P, S, pair, 8): lam-polynomial coefficients, contiguous per power
-        self.cross = np.ascontiguousarray(
-            np.stack([bp[:, 0, 1] @ flat, bp[:, 1, 0] @ flat], axis=1)
-            .reshape(-1, 2, npow, 8).transpose(2, 0, 1, 3))
-        self.w = w
-
-    def take(self, idx):
-        out = object.__new__(_BinaryTables)
-        out.b_d, out.like, out.w = self.b_d, self.like[idx], self.w[idx]
-        out.cross = self.cross[:, idx]
-        return out
-
-    def quadratics(self, theta):
-        """Q (S, species, moment, 6): M = Q . (1, a0, a1, a0^2, a0 a1, a1^2)."""
-        t01 = theta[:, 0] + theta[:, 1]
-        lam = (theta / t01[:, None])[:, :, None]
-        poly = self.cross[-1]
-        for p in range(self.cross.shape[0] - 2, -1, -1):
-            poly = poly * lam + self.cross[p]
-        poly = poly.reshape(-1, 2, 2, 4)
-        w, bd = self.w, self.b_d
-        tii = 2.0 * theta
-        like = self.like * (w[:, [0, 1], [0, 1]] * bd * np.sqrt(tii))[:, :, None, None]
-        like[:, :, 0] *= tii[:, :, None]
-        like[:, :, 1] *= (tii * tii)[:, :, None]
-        sc = np.stack([w[:, 0, 1], w[:, 1, 0]], axis=1) * bd * np.sqrt(t01)[:, None]
-        cross = poly * sc[:, :, None, None]
-        cross[:, :, 0] *= t01[:, None, None]
-        cross[:, :, 1] *= (t01 * t01)[:, None, None]
-        return like @ _LIKE_MAP + cross @ _CROSS_MAP
-
-
-def _quadratic_moments(q, a):
-    """(M2, M4, M2 Gaussian part) from the quadratics of :meth:`_BinaryTables.quadratics`."""
-    a0, a1 = a[:, 0], a[:, 1]
-    mono = np.stack([np.ones_like(a0), a0, a1, a0 * a0, a0 * a1, a1 * a1], axis=-1)
-    m = (q @ mono[:, None, :, None])[..., 0]
-    return m[..., 0], m[..., 1], q[:, :, 0, 0]
-
-
-#: points per block of the binary solver (bounds its memory)
-BLOCK = 16384
-
-
-def _solve_binary(mixture, heating, gaussian, form, *, max_iter=40):
-    """Two species: a secant iteration on u = ln(T1/T2) from the Gaussian ratio, the
-    a2 of the free species solved at each u; then the scale from homogeneity."""
+def _solve_binary(mixture, heating, gaussian, form, *, max_iter=50):
+    """Two species: a compiled damped Newton iteration per point on (ln gamma, a2 of the
+    free species) from the Gaussian state (:mod:`granmix.theory._sonine_kernel`); then
+    the scale from homogeneity."""
+    from granmix.theory._sonine_kernel import solve_points
     from granmix.theory.steady import _partner_density, energy_input
 
     shape = mixture.batch_shape
@@ -291,9 +194,9 @@ def _solve_binary(mixture, heating, gaussian, form, *, max_iter=40):
     w, b = _pair_arrays(mixture, _partner_density(mixture, heating))
     w = np.ascontiguousarray(np.broadcast_to(w, shape + (2, 2)).reshape(size, 2, 2))
     b = np.ascontiguousarray(np.broadcast_to(b, shape + (2, 2)).reshape(size, 2, 2))
-    mass = np.broadcast_to(mixture.mass, shape + (2,)).reshape(size, 2)
+    mass = np.ascontiguousarray(np.broadcast_to(mixture.mass, shape + (2,)).reshape(size, 2))
     held = held_species(heating, 2)
-    free = [i for i in range(2) if i not in held]
+    free = np.array([i for i in range(2) if i not in held], dtype=np.int64)
     cooling = isinstance(heating, (FreeCooling, GaussianThermostat))
     forced = not cooling and not held
     T0 = np.asarray(gaussian.temperatures, dtype=float).reshape(size, 2)
@@ -303,78 +206,20 @@ def _solve_binary(mixture, heating, gaussian, form, *, max_iter=40):
         h2 = dim * np.broadcast_to(energy_input(heating, mixture, T0.reshape(shape + (2,))),
                                    shape + (2,)).reshape(size, 2) / mass
     u0 = np.log(np.asarray(gaussian.temperature_ratio, dtype=float).reshape(size))
-    u = u0.copy()
-    a_all = np.zeros((size, 2))
-    ok = np.zeros(size, dtype=bool)
-    nit = np.zeros(size, dtype=int)
-    m2_all = np.zeros((size, 2))
-
-    def balances(q, theta, nu, a, idx):
-        """Scaled residuals (S, 1 + free): the second-moment balance, then the free
-        species' fourth-moment balances; and M2."""
-        m2, m4, m2g = _quadratic_moments(q, a)
-        if forced:
-            h = h2[idx]
-            res = (m2[:, 0] * h[:, 1] - m2[:, 1] * h[:, 0]) / (
-                np.abs(m2[:, 0] * h[:, 1]) + np.abs(m2[:, 1] * h[:, 0]))
-        elif cooling:
-            z = m2 / theta
-            res = (z[:, 0] - z[:, 1]) / (np.abs(z[:, 0]) + np.abs(z[:, 1]))
-        else:
-            res = m2[:, free[0]] / (nu[:, free[0]] * theta[:, free[0]])
-        f4 = (m4 + _h4(heating, dim, theta, a, m2, m2g, form)) / (nu * theta * theta)
-        return np.concatenate([res[:, None], f4[:, free]], axis=-1), m2
-
-    def state(tabs, u, idx):
-        T = np.stack([np.exp(u), np.ones_like(u)], axis=-1)
-        theta = 2.0 * T / mass[idx]
-        nu = np.sum(w[idx] * np.sqrt(theta[:, :, None] + theta[:, None, :]), axis=-1)
-        return tabs.quadratics(theta), theta, nu
-
-    nf = len(free)
-    k = 1 + nf
-    hu, ha = 1e-7, 1e-7
+    u0 = np.where(ok0, u0, np.nan)
+    table = _sonine_moments.coefficients(dim)
+    if form == "linear":
+        table[:, 3] = 0.0
+    _, _, b_d = _tables(dim)
+    idx = np.arange(2)
+    wl = np.ascontiguousarray(w[:, idx, idx] * b_d)
+    wc = np.ascontiguousarray(w[:, idx, 1 - idx] * b_d)
+    g0, g1 = _heating_factors(heating, dim)
+    mode = 0 if forced else (1 if cooling else 2)
     with np.errstate(all="ignore"):
-        for lo in range(0, size, BLOCK):
-            block = np.arange(lo, min(lo + BLOCK, size))
-            good = block[ok0[block] & np.isfinite(u0[block])]
-            if good.size == 0:
-                continue
-            tables = _BinaryTables(w[good], b[good], dim, form)
-            active, act_local = good, np.arange(good.size)
-            yu = u0[good].copy()
-            ya = np.zeros((good.size, 2))
-            for _ in range(max_iter):
-                if active.size == 0:
-                    break
-                tabs = tables.take(act_local)
-                q, theta, nu = state(tabs, yu, active)
-                r, m2 = balances(q, theta, nu, ya, active)
-                jac = np.empty(r.shape + (k,))
-                q_u, theta_u, nu_u = state(tabs, yu + hu, active)
-                jac[:, :, 0] = (balances(q_u, theta_u, nu_u, ya, active)[0] - r) / hu
-                for col, sp in enumerate(free):
-                    ah = ya.copy()
-                    ah[:, sp] += ha
-                    jac[:, :, col + 1] = (balances(q, theta, nu, ah, active)[0] - r) / ha
-                step = -np.linalg.solve(jac, r[..., None])[..., 0]
-                big = np.maximum(np.abs(step[:, 0]) / 0.5, np.max(np.abs(step[:, 1:]), axis=-1) / 0.1)
-                step /= np.maximum(big, 1.0)[:, None]
-                finite = np.all(np.isfinite(step), axis=-1) & np.all(np.isfinite(r), axis=-1)
-                step = np.where(finite[:, None], step, 0.0)
-                converged = finite & (np.max(np.abs(r), axis=-1) < 1e-12)
-                nit[active] += 1
-                done = active[converged]
-                u[done] = yu[converged]
-                a_all[done] = ya[converged]
-                m2_all[done] = m2[converged]
-                ok[done] = True
-                keep = finite & ~converged
-                yu = yu[keep] + step[keep, 0]
-                ya = ya[keep]
-                ya[:, free] += step[keep, 1:]
-                active, act_local = active[keep], act_local[keep]
-
+        u, a_all, m2_all, ok, nit = solve_points(u0, table, b, wl, wc, w, mass,
+                                                 np.ascontiguousarray(h2), mode, free, g0, g1,
+                                                 form == "linear", max_iter, 1e-12)
         T = np.stack([np.exp(u), np.ones(size)], axis=-1)
         if forced:
             ref = np.where(h2[:, 1] > 0, 1, 0)
@@ -386,10 +231,12 @@ def _solve_binary(mixture, heating, gaussian, form, *, max_iter=40):
         else:
             scale = heating.temperature / T[:, held[0]]
         T = T * scale[:, None]
-    return _finish(mixture, heating, gaussian, T, a_all, w, b, ok, nit, form)
+        # M2 is homogeneous of degree 3/2 in the temperatures
+        zeta = -2.0 * m2_all * scale[:, None] ** 1.5 / (dim * 2.0 * T / mass)
+    return _finish(mixture, heating, gaussian, T, a_all, w, b, ok, nit, form, zeta=zeta)
 
 
-def _finish(mixture, heating, gaussian, T, a, w, b, ok, nit, form):
+def _finish(mixture, heating, gaussian, T, a, w, b, ok, nit, form, zeta=None):
     """Checks on the root found (bounded a2, the branch of the Gaussian state), messages."""
     shape = mixture.batch_shape
     size = T.shape[0]
@@ -400,9 +247,10 @@ def _finish(mixture, heating, gaussian, T, a, w, b, ok, nit, form):
     ok0 = np.asarray(gaussian.success).reshape(size)
     ok = ok & ok0
     theta = 2.0 * T / mass
-    with np.errstate(all="ignore"):
-        m2, _, _ = _moments(theta, a, w, b, dim, form)
-        zeta = -2.0 * m2 / (dim * theta)
+    if zeta is None:
+        with np.errstate(all="ignore"):
+            m2, _, _ = _moments(theta, a, w, b, dim, form)
+            zeta = -2.0 * m2 / (dim * theta)
     messages = np.full(size, "steady state found", dtype=object)
     messages[~ok] = "no converged first-Sonine state: the iteration from the Gaussian state failed"
     messages[~ok0] = np.asarray(gaussian.message, dtype=object).reshape(size)[~ok0]
