@@ -11,7 +11,8 @@ Input columns (any subset, any order; a UTF-8 byte-order mark is accepted):
 * per pair i <= j: ``alpha<ij>`` (``alpha<ji>`` names the same pair; both
   at once are refused);
 * per point: the entries of :data:`POINT_COLUMNS` (``dim``, ``heating``,
-  ``chi``, ``packing``, ``noise``, ``temperature``, ``bath``, ``tracer``).
+  ``chi``, ``packing``, ``noise``, ``temperature``, ``bath``, ``tracer``,
+  ``closure``: ``gaussian`` or a Sonine closure of :data:`granmix.theory.CLOSURES`).
 
 N is the largest species number in the header (or of ``--mass``).  A column
 not in the table, and an empty cell, take the command's option (``--mass``,
@@ -26,7 +27,8 @@ column, a row the mixture or heating refuses.  A row with no steady state is wri
 Output columns: the input columns, then :func:`result_columns` (every
 temperature ``T<i>``, ``temperature_ratio`` = T1/T2, ``ratio<ij>`` = T_i/T_j
 for every other pair i < j (the matrix's other half is the inverse), every
-cooling rate ``zeta<i>``, then ``success`` and ``message``.  Each column is
+cooling rate ``zeta<i>``, every kurtosis ``a2_<i>`` (0 for the Gaussian closure),
+then ``success`` and ``message``.  Each column is
 one entry of a table below.
 """
 
@@ -44,6 +46,7 @@ from granmix.cli.options import (ALPHA_REQUIRED, CHI_CHOICES, HEATING_CHOICES,
                                  expand_multi, heating_from_options, parse_alpha, parse_floats)
 from granmix.errors import OutputError, ParameterError
 from granmix.mixture import Mixture
+from granmix.theory import CLOSURES
 
 __all__ = ["run_table", "read_table", "POINT_COLUMNS", "SPECIES_COLUMNS", "result_columns"]
 
@@ -73,6 +76,7 @@ POINT_COLUMNS = {
     "temperature": PointColumn(float, "temperature"),
     "bath": PointColumn(int, "bath"),
     "tracer": PointColumn(int, "tracer"),
+    "closure": PointColumn(str, "closure"),
 }
 #: rows solved in one vectorised call (bounds the solver's memory)
 CHUNK_ROWS = 1 << 16
@@ -89,6 +93,8 @@ def result_columns(n: int) -> list[tuple[str, object]]:
              if (i, j) != (0, 1)]
     cols += [(f"zeta{i + 1}", lambda r, i=i: np.where(r.success, r.cooling_rates[..., i],
                                                        np.nan)) for i in range(n)]
+    cols += [(f"a2_{i + 1}", lambda r, i=i: np.where(r.success, r.a2[..., i], np.nan))
+             for i in range(n)]
     return cols
 
 
@@ -294,7 +300,8 @@ def _point_values(frame, defaults, path):
         else:
             values = np.full(rows, defaults.get(col.option), dtype=object)
         out[name] = values
-    for name, choices in (("heating", HEATING_CHOICES), ("chi", CHI_CHOICES)):
+    for name, choices in (("heating", HEATING_CHOICES), ("chi", CHI_CHOICES),
+                          ("closure", CLOSURES)):
         bad = ~np.isin(out[name].astype(str), choices)
         if bad.any():
             k = int(np.argmax(bad))
@@ -347,7 +354,7 @@ def _solve_group(key, index, arrays, lines, path):
         k = _first_bad(build, everything)
         raise ParameterError("table", f"{path} line {lines[index[k]]}: "
                                       f"{_row_error(build, k) or exc}") from None
-    return steady_state(mixture, heat)
+    return steady_state(mixture, heat, closure=spec["closure"])
 
 
 def _row_error(build, k) -> str:
