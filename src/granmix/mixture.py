@@ -117,6 +117,9 @@ class Mixture:
     dim: int = 3
     correlation: str | np.ndarray = "boltzmann"
     _chi: np.ndarray = field(default=None, repr=False, compare=False)
+    #: names and coordinates of the batch axes where the inputs were xarray
+    #: DataArrays (:func:`granmix.labels.align_inputs`), else None
+    labels: tuple | None = field(default=None, repr=False, compare=False)
 
     # ------------------------------------------------------------------ build
     @classmethod
@@ -127,7 +130,21 @@ class Mixture:
         ``diameter`` and ``density`` default to 1 for every species.  With
         ``packing`` given, ``density`` only fixes the composition (number
         fractions) and the absolute densities follow from the packing fraction.
+        Inputs may be :class:`xarray.DataArray` (per-species ones with a
+        ``species`` dimension, the restitution matrix with ``species`` and
+        ``partner``): they are broadcast by dimension name and the results'
+        ``to_xarray()`` keep their dimensions and coordinates.
         """
+        from granmix.labels import align_inputs
+
+        if "species" in getattr(mass, "dims", ()):
+            n = mass.sizes["species"]
+        else:
+            n = np.shape(mass)[-1] if np.ndim(mass) else 1
+        given, labels = align_inputs({"mass": mass, "diameter": diameter, "density": density,
+                                      "restitution": restitution, "packing": packing}, n)
+        mass, diameter, density = given["mass"], given["diameter"], given["density"]
+        restitution, packing = given["restitution"], given["packing"]
         mass = _species_array("mass", mass)
         n = mass.shape[-1]
         diameter = _species_array("diameter", np.ones(n) if diameter is None else diameter, n)
@@ -145,15 +162,25 @@ class Mixture:
             unit = np.sum(density * sphere_volume(dim) * diameter**dim, axis=-1)
             density = density * (packing / unit)[..., None]
         return cls(mass=mass, diameter=diameter, density=density, restitution=alpha,
-                   dim=dim, correlation=correlation)
+                   dim=dim, correlation=correlation, labels=labels)
 
     @classmethod
     def binary(cls, mass_ratio=1.0, size_ratio=1.0, density_ratio=1.0, restitution=1.0,
                *, dim=3, correlation="boltzmann", packing=None) -> Mixture:
         """Binary mixture with m1 = sigma1 = n1 = 1 and m2/m1, sigma2/sigma1, n2/n1 given.
 
-        Ratios may be arrays (they broadcast into batch axes).
+        Ratios may be arrays (they broadcast into batch axes) or
+        :class:`xarray.DataArray`, broadcast by dimension name, whose
+        dimensions and coordinates the results' ``to_xarray()`` keep.
         """
+        from granmix.labels import align_inputs
+
+        given, labels = align_inputs({"mass_ratio": mass_ratio, "size_ratio": size_ratio,
+                                      "density_ratio": density_ratio,
+                                      "restitution": restitution, "packing": packing}, 2)
+        mass_ratio, size_ratio = given["mass_ratio"], given["size_ratio"]
+        density_ratio, restitution = given["density_ratio"], given["restitution"]
+        packing = given["packing"]
         mr, sr, dr = np.broadcast_arrays(*(np.asarray(x, dtype=float)
                                            for x in (mass_ratio, size_ratio, density_ratio)))
         one = np.ones_like(mr)
@@ -163,8 +190,9 @@ class Mixture:
         alpha = np.asarray(restitution, dtype=float) if not isinstance(restitution, Mapping) \
             else restitution
         alpha = restitution_matrix(alpha, 2)
-        return cls.create(mass, diameter, density, alpha, dim=dim,
-                          correlation=correlation, packing=packing)
+        mixture = cls.create(mass, diameter, density, alpha, dim=dim,
+                             correlation=correlation, packing=packing)
+        return mixture if labels is None else dataclasses.replace(mixture, labels=labels)
 
     def __post_init__(self):
         for name in ("mass", "diameter", "density", "restitution"):

@@ -25,7 +25,7 @@ COMMANDS = {
 
 
 #: options that take one value per species: ``--mass 1 3.6`` is read as ``--mass=1 3.6``
-MULTI_VALUE_OPTIONS = ("--mass", "--diameter", "--density", "--alpha")
+MULTI_VALUE_OPTIONS = ("--mass", "--diameter", "--density", "--alpha", "--power")
 
 
 def join_multi_values(args):

@@ -42,24 +42,33 @@ from granmix.cli.options import (dump_json, heating_from_options, mixture_from_o
 @click.option("--json", "as_json", is_flag=True, help="JSON output.")
 @click.option("--series/--no-series", default=True, show_default=True,
               help="Include time series and histograms in the JSON output.")
+@click.option("--plot", "plot", type=click.Path(dir_okay=False), default=None,
+              help="Draw the velocity distributions against the Gaussian into this "
+                   ".png, .pdf or .svg file.")
 def dsmc(dim, mass, diameter, density, alpha, chi, packing, heating, noise, temperature, bath,
          tracer, particles, collisions, burn_in, seed, workers, step, kick, samples, checkpoint,
-         checkpoint_interval, resume, quiet, as_json, series):
+         checkpoint_interval, resume, quiet, as_json, series, plot):
     """Direct Simulation Monte Carlo of the homogeneous inelastic mixture.
 
     Measures the species temperatures, their ratio T1/T2 with a batch-means
-    error bar, the kurtosis a2 and the velocity distributions.  Example:
+    error bar, the kurtosis a2 and the velocity distributions, next to the
+    Gaussian theory's values and the z-scores (DSMC - theory)/error.  Example:
 
       granmix dsmc --dim 3 --mass 1 2 --alpha 0.9 --heating white-noise \\
           --particles 20000 --collisions 500 --seed 1 --json
     """
     from granmix.dsmc import simulate
+    from granmix.dsmc.compare import compare_with_theory
     from granmix.mixture import ParameterError
 
     mixture = mixture_from_options(dim, mass, diameter, density, alpha, chi, packing)
     heat = heating_from_options(heating, noise, temperature, bath, tracer, mixture.n_species)
     if resume and checkpoint is None:
         raise ParameterError("resume: --resume needs --checkpoint FILE")
+    if plot is not None:
+        from granmix.figures.sweep_plot import figure_suffix
+
+        figure_suffix(plot, "plot")
     kwargs = {}
     if step is not None:
         kwargs["step"] = step
@@ -70,6 +79,14 @@ def dsmc(dim, mass, diameter, density, alpha, chi, packing, heating, noise, temp
     if not quiet:
         for msg in result.messages:
             click.echo(msg, err=True)
+    theory = compare_with_theory(mixture, heat, result)
+    if plot is not None:
+        from granmix.figures.sweep_plot import write_figure
+        from granmix.figures.velocity import plot_velocity_distributions
+
+        write_figure(plot_velocity_distributions(result), plot, "plot")
+        if not quiet:
+            click.echo(f"wrote {plot}", err=True)
     if as_json:
         payload = result.to_dict()
         if not series:
@@ -78,23 +95,29 @@ def dsmc(dim, mass, diameter, density, alpha, chi, packing, heating, noise, temp
                 payload.pop(key)
         payload["inputs"] = {"heating": heating, "noise": noise, "temperature": temperature,
                              **mixture.to_dict()}
+        payload["theory"] = theory.to_dict()
         click.echo(dump_json(payload))
     else:
-        click.echo(_readable(mixture, heating, result))
+        click.echo(_readable(mixture, heating, result, theory))
     sys.stdout.flush()
 
 
-def _readable(mixture, heating_name, res) -> str:
+def _readable(mixture, heating_name, res, theory) -> str:
     lines = [f"granmix dsmc: d = {mixture.dim}, heating {heating_name}, "
              f"{res.particles} particles x {res.replicas} replica(s), seed {res.seed}"]
-    lines.append(f"{'species':>7} {'mass':>10} {'T_i':>12} {'err':>10} {'a2':>10} {'err':>9}")
+    lines.append(f"{'species':>7} {'mass':>10} {'T_i':>12} {'err':>10} {'theory':>12} "
+                 f"{'z':>6} {'a2':>10} {'err':>9}")
     for i in range(mixture.n_species):
         lines.append(f"{i + 1:>7} {mixture.mass[i]:>10.5g} {res.temperatures[i]:>12.6g} "
-                     f"{res.temperatures_err[i]:>10.2g} {res.a2[i]:>10.4f} "
+                     f"{res.temperatures_err[i]:>10.2g} {theory.temperatures[i]:>12.6g} "
+                     f"{_z(theory.z_temperatures[i]):>6} {res.a2[i]:>10.4f} "
                      f"{res.a2_err[i]:>9.1g}")
     if mixture.n_species >= 2:
         lines.append(f"temperature ratio T1/T2 = {res.temperature_ratio:.6f} "
-                     f"+- {res.temperature_ratio_err:.2g}")
+                     f"+- {res.temperature_ratio_err:.2g}, theory {theory.temperature_ratio:.6f}, "
+                     f"z = {_z(theory.z_ratio)}")
+    if not theory.success:
+        lines.append(f"theory: {theory.message}")
     if np.isfinite(res.cooling_rate):
         lines.append(f"cooling rate zeta = {res.cooling_rate:.6g} +- {res.cooling_rate_err:.2g}")
     total = int(np.triu(res.collisions).sum())
@@ -103,3 +126,7 @@ def _readable(mixture, heating_name, res) -> str:
     lines.append(f"wall {res.wall_seconds:.2f} s, {res.collisions_per_second / 1e6:.2f} "
                  "million collisions/s")
     return "\n".join(lines)
+
+
+def _z(z) -> str:
+    return f"{z:+.1f}" if np.isfinite(z) else "-"

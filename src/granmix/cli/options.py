@@ -1,7 +1,7 @@
 """Options shared by the commands that take a mixture and a heating.
 
 ``species_options`` adds --dim, --mass, --diameter, --density, --alpha,
---chi, --packing, --heating, --noise, --temperature, --bath, --tracer;
+--chi, --packing, --heating, --noise, --temperature, --bath, --tracer, --power;
 ``mixture_from_options`` and ``heating_from_options`` turn their values into
 library objects (raising :class:`ParameterError` on bad input).
 """
@@ -13,10 +13,15 @@ import math
 
 import click
 
-from granmix.heating import ElasticBath, FreeCooling, Tracer, WhiteNoise
+from granmix.heating import (HEATINGS, ElasticBath, EnergyInput, FreeCooling, GaussianThermostat,
+                             Tracer, WhiteNoise)
 from granmix.mixture import Mixture, ParameterError
 
-HEATING_CHOICES = ("white-noise", "free-cooling", "elastic-bath", "tracer")
+#: every heating of the library, by its name
+HEATING_CHOICES = tuple(HEATINGS)
+#: where ``--power`` leaves its values (it is read by :func:`heating_from_options`, so the
+#: commands' signatures need no parameter for it)
+_POWER_KEY = "granmix.power"
 CHI_CHOICES = ("boltzmann", "bmcsl", "jenkins-mancini")
 
 
@@ -81,11 +86,16 @@ def species_options(func):
                      help="White-noise strength xi0^2 [velocity^2/time]."),
         click.option("--temperature", type=float, default=1.0, show_default=True,
                      help="Bath temperature (elastic-bath, tracer) or mixture temperature "
-                          "at which free-cooling temperatures are reported."),
+                          "(free-cooling: at which temperatures are reported; "
+                          "gaussian-thermostat: the one it holds)."),
         click.option("--bath", type=int, default=2, show_default=True,
                      help="Bath species (1-based) for --heating elastic-bath."),
         click.option("--tracer", type=int, default=1, show_default=True,
                      help="Tracer species (1-based) for --heating tracer."),
+        click.option("--power", multiple=True, metavar="VALUES", expose_value=False,
+                     callback=_keep_power,
+                     help="Energy input FT_i per species [energy/time] for "
+                          "--heating energy-input."),
     ]
     for opt in reversed(opts):
         func = opt(func)
@@ -111,12 +121,35 @@ def mixture_from_options(dim, mass, diameter, density, alpha, chi, packing) -> M
                           correlation=chi, packing=packing)
 
 
-def heating_from_options(heating, noise, temperature, bath, tracer, n_species):
-    """Build the heating object; species numbers on the command line are 1-based."""
+def _keep_power(ctx, param, value):
+    ctx.meta[_POWER_KEY] = value
+
+
+def heating_from_options(heating, noise, temperature, bath, tracer, n_species, power=None):
+    """Build the heating object; species numbers on the command line are 1-based.
+
+    ``power`` (the raw ``--power`` values) defaults to those of the running command.
+    """
+    if power is None:
+        ctx = click.get_current_context(silent=True)
+        power = ctx.meta.get(_POWER_KEY, ()) if ctx is not None else ()
+    if heating != "energy-input" and power:
+        raise ParameterError(f"power: --power goes with --heating energy-input, not {heating}")
     if heating == "white-noise":
         return WhiteNoise(strength=noise)
     if heating == "free-cooling":
         return FreeCooling(temperature=temperature)
+    if heating == "gaussian-thermostat":
+        return GaussianThermostat(temperature=temperature)
+    if heating == "energy-input":
+        if not power:
+            raise ParameterError("power: --heating energy-input needs --power, one energy "
+                                 "input per species")
+        values = parse_floats("power", expand_multi(power))
+        if len(values) != n_species:
+            raise ParameterError(f"power: expected {n_species} values (one per species, as "
+                                 f"--mass), got {len(values)}")
+        return EnergyInput(power=values)
     if heating == "elastic-bath":
         if not 1 <= bath <= n_species:
             raise ParameterError(f"bath: must be a species number in 1..{n_species}, got {bath}")

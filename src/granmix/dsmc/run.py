@@ -54,7 +54,7 @@ def default_step(mixture: Mixture, heating) -> float:
     return DEFAULT_STEP if loss <= 0.0 else min(DEFAULT_STEP, WHITE_NOISE_LOSS_PER_STEP / loss)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class DSMCResult:
     """Result of :func:`simulate` (all arrays over species s = 0..N-1).
 
@@ -132,6 +132,88 @@ class DSMCResult:
             out[name] = val
         return out
 
+    def __repr__(self) -> str:
+        temps = ", ".join(f"{t:.6g}" for t in self.temperatures)
+        ratio = (f"T1/T2 = {self.temperature_ratio:.6f} +- {self.temperature_ratio_err:.2g}, "
+                 if np.isfinite(self.temperature_ratio) else "")
+        return (f"DSMCResult({ratio}T = [{temps}], d = {self.dim}, {self.heating}, "
+                f"{self.particles} particles x {self.replicas} replica(s), "
+                f"{self.collisions_per_particle:.0f} collisions/particle, seed {self.seed})")
+
+    def to_xarray(self):
+        """The result as an :class:`xarray.Dataset`.
+
+        Dimensions ``species`` and ``partner`` (1..N), ``time`` (the time series of
+        replica 0, collisions per particle... in the run's time unit) and
+        ``velocity`` (histogram bin centres of c = v_x/v0_s).  Scalars (ratio,
+        cooling rate) are 0-d variables; run sizes and statistics are attributes.
+        """
+        import xarray as xr
+
+        from granmix.labels import species_coords
+
+        sp, one = ("species",), "1"
+        centres = 0.5 * (self.histogram_edges[1:] + self.histogram_edges[:-1])
+        coords = species_coords(len(self.temperatures))
+        coords["time"] = ("time", self.time, {"long_name": "time [1/(collision frequency)]"})
+        coords["velocity"] = ("velocity", centres,
+                              {"long_name": "scaled velocity component c = v_x/v0_i",
+                               "units": one})
+        data = {
+            "temperature_ratio": ((), self.temperature_ratio,
+                                  {"long_name": "temperature ratio T1/T2", "units": one}),
+            "temperature_ratio_err": ((), self.temperature_ratio_err,
+                                      {"long_name": "standard error of T1/T2", "units": one}),
+            "temperatures": (sp, self.temperatures, {"long_name": "species temperature T_i"}),
+            "temperatures_err": (sp, self.temperatures_err,
+                                 {"long_name": "standard error of T_i"}),
+            "a2": (sp, self.a2, {"long_name": "kurtosis coefficient a2", "units": one}),
+            "a2_err": (sp, self.a2_err, {"long_name": "standard error of a2", "units": one}),
+            "collisions": (("species", "partner"), self.collisions,
+                           {"long_name": "accepted collisions per species pair", "units": one}),
+            "cooling_rate": ((), self.cooling_rate, {"long_name": "cooling rate zeta"}),
+            "cooling_rate_err": ((), self.cooling_rate_err,
+                                 {"long_name": "standard error of zeta"}),
+            "temperature_series": (("time", "species"), self.temperature_series,
+                                   {"long_name": "species temperature T_i (replica 0)"}),
+            "histograms": (("velocity", "species"), self.histograms.T,
+                           {"long_name": "velocity distribution of c", "units": one}),
+            "gaussian": (("velocity",), self.gaussian,
+                         {"long_name": "Gaussian exp(-c^2)/sqrt(pi)", "units": one}),
+        }
+        attrs = {name: getattr(self, name) for name in (
+            "heating", "dim", "seed", "particles", "workers", "replicas", "burn_in", "step",
+            "collisions_per_particle", "candidates", "acceptance", "wall_seconds",
+            "collisions_per_second", "cpu_seconds", "collisions_per_cpu_second")}
+        attrs.update(resumed=int(self.resumed), messages="\n".join(self.messages),
+                     batch_dims="")
+        return xr.Dataset(data, coords=coords, attrs=attrs)
+
+    def to_dataframe(self):
+        """A :class:`pandas.DataFrame` with one row per species: T_i, a2 and their
+        errors, T1/T2, and the collision counts with each partner (``collisions_j``)."""
+        from granmix.labels import tidy_table
+
+        return tidy_table(self.to_xarray())
+
+    def _repr_html_(self) -> str:
+        from granmix.labels import html_summary
+
+        facts = [("run", f"d = {self.dim}, {self.heating}, {self.particles} particles x "
+                         f"{self.replicas} replica(s), seed {self.seed}"),
+                 ("collisions per particle", f"{self.collisions_per_particle:.1f}")]
+        if np.isfinite(self.temperature_ratio):
+            facts.insert(0, ("T1/T2", f"{self.temperature_ratio:.6f} +- "
+                                      f"{self.temperature_ratio_err:.2g}"))
+        if np.isfinite(self.cooling_rate):
+            facts.append(("cooling rate", f"{self.cooling_rate:.6g} +- "
+                                          f"{self.cooling_rate_err:.2g}"))
+        facts.extend(("message", m) for m in self.messages)
+        rows = [(i + 1, f"{t:.6g}", f"{e:.2g}", f"{a:.4f}", f"{ae:.1g}")
+                for i, (t, e, a, ae) in enumerate(zip(self.temperatures, self.temperatures_err,
+                                                       self.a2, self.a2_err))]
+        return html_summary("DSMCResult", facts, ("species", "T_i", "err", "a2", "err"), rows)
+
     def physics(self) -> dict:
         """The fields a rerun with the same seed reproduces bit for bit."""
         d = self.to_dict()
@@ -145,6 +227,16 @@ def replica_checkpoint_path(checkpoint, replica: int, workers: int) -> Path:
     """FILE for a single replica; FILE.rK for replica K of several."""
     path = Path(checkpoint)
     return path if workers == 1 else path.with_name(f"{path.name}.r{replica}")
+
+
+def in_notebook() -> bool:
+    """Whether this process is a Jupyter kernel (where stderr is no terminal but a
+    progress bar is still wanted)."""
+    shell = sys.modules.get("IPython")
+    if shell is None or "ipykernel" not in sys.modules:
+        return False
+    ip = shell.get_ipython()
+    return ip is not None and type(ip).__name__ == "ZMQInteractiveShell"
 
 
 def _check_number(name, value, minimum, integer=False, allow_equal=True):
@@ -251,13 +343,17 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
         (None: ``DEFAULT_BURN_IN`` = 50; the run starts from Gaussians at
         the theory's steady temperatures, so it is mostly far more than needed).
     seed : integer seed; replica k draws from SeedSequence(seed, spawn_key=(k,)).
-    workers : independent replicas, run in parallel processes.
+    workers : independent replicas, run in parallel processes.  They are started
+        with ``spawn``, which imports the calling script again: a script that
+        asks for several workers must put its work under
+        ``if __name__ == "__main__":`` (notebooks and the command line need nothing).
     checkpoint : file for the full state (replica k of several: FILE.rK),
         written atomically every ``checkpoint_interval`` wall seconds and at the end.
     resume : continue from ``checkpoint`` if it exists (else start afresh,
         saying so in ``messages``).  A resumed run gives the uninterrupted
         run's result bit for bit.
-    progress : show a progress bar on stderr (after 2 s, only on a terminal).
+    progress : show a progress bar after 2 s: on stderr on a terminal, a widget in
+        a Jupyter notebook (``tqdm.auto``); nothing when stderr is a file or a pipe.
     samples : interval of the returned time series, collisions per particle.
     step : collisions per particle between two sweeps (heating applied,
         speed classes rebuilt, temperatures recorded); None: ``default_step``,
@@ -298,15 +394,16 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
     Replica(cfgs[0])  # validate everything here, before any process starts
     paths = [None if checkpoint is None else replica_checkpoint_path(checkpoint, k, workers)
              for k in range(workers)]
-    show = progress and sys.stderr.isatty()
+    show = progress and (sys.stderr.isatty() or in_notebook())
     bar = None
     if show:
-        from tqdm import tqdm
+        # tqdm.auto: a widget in Jupyter, text on a terminal
+        from tqdm.auto import tqdm
         try:
             cols = os.get_terminal_size(sys.stderr.fileno()).columns
-        except OSError:
+        except (OSError, ValueError):
             cols = 0
-        bar = tqdm(total=1.0, file=sys.stderr, delay=2.0, unit="run", ncols=cols or 80,
+        bar = tqdm(total=1.0, file=sys.stderr, delay=2.0, unit="run", ncols=cols or None,
                    desc="dsmc", bar_format="{l_bar}{bar}| {elapsed}<{remaining}")
     fractions = [0.0] * workers
 

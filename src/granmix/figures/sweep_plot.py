@@ -16,7 +16,13 @@ from matplotlib.figure import Figure
 
 from granmix.mixture import ParameterError
 
-__all__ = ["plot_sweep", "save_sweep_plot", "select_values", "LABELS"]
+__all__ = ["plot_sweep", "save_sweep_plot", "select_values", "write_figure", "figure_suffix",
+           "LABELS",
+           "CONTINUOUS_HUE"]
+
+#: a numeric hue axis with more values than this is drawn with a colour map and a
+#: colour bar instead of one legend entry per value
+CONTINUOUS_HUE = 6
 
 #: axis labels of the spec keys
 LABELS = {
@@ -109,13 +115,17 @@ def plot_sweep(ds, x: str, hue: str | None = None, *, select=None, logx: bool | 
     pos = np.arange(len(xs)) if categorical else xs.astype(float)
     hues = list(sub[hue].values) if hue is not None else [None]
     colors = [f"C{i % 10}" for i in range(len(hues))]
+    colorbar = None
+    if hue is not None and sub[hue].dtype.kind in "iuf" and len(hues) > CONTINUOUS_HUE:
+        colorbar, colors = _hue_colours(sub[hue], logx)
     has_theory = theory and "temperature_ratio" in sub
     has_dsmc = dsmc and "dsmc_temperature_ratio" in sub
     if not (has_theory or has_dsmc):
         raise ParameterError("results: the file holds neither theory nor DSMC temperature ratios")
     for value, color in zip(hues, colors):
         point = sub.sel({hue: value}) if hue is not None else sub
-        label = f"{LABELS.get(hue, hue)} = {_fmt(value)}" if hue is not None else None
+        label = (f"{LABELS.get(hue, hue)} = {_fmt(value)}"
+                 if hue is not None and colorbar is None else None)
         if has_theory:
             y = point["temperature_ratio"].values.astype(float)
             if "theory_success" in point:
@@ -147,6 +157,8 @@ def plot_sweep(ds, x: str, hue: str | None = None, *, select=None, logx: bool | 
     if text:
         ax.set_title(text, fontsize=9)
     ax.grid(True, color="0.88", linewidth=0.6)
+    if colorbar is not None:
+        fig.colorbar(colorbar, ax=ax, label=LABELS.get(hue, hue))
     if hue is not None or (has_theory and has_dsmc):
         handles, labels = ax.get_legend_handles_labels()
         note = []
@@ -162,16 +174,43 @@ def plot_sweep(ds, x: str, hue: str | None = None, *, select=None, logx: bool | 
 
 def save_sweep_plot(ds, out, x: str, hue: str | None = None, **kwargs) -> Path:
     """Draw with :func:`plot_sweep` and write ``out`` (.png at 150 dpi, .pdf or .svg)."""
-    out = Path(out)
-    suffix = out.suffix.lower()
+    figure_suffix(out)  # refuse a bad name before drawing
+    return write_figure(plot_sweep(ds, x, hue, **kwargs), out)
+
+
+def figure_suffix(out, option: str = "out") -> str:
+    """The image format of file name ``out`` (png, pdf or svg); ParameterError otherwise."""
+    suffix = Path(out).suffix.lower()
     if suffix not in (".png", ".pdf", ".svg"):
-        raise ParameterError(f"out: {out.name}: give a .png, .pdf or .svg file name")
-    fig = plot_sweep(ds, x, hue, **kwargs)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if suffix == ".png":
-        fig.savefig(out, dpi=150, metadata={"Software": None})
-    elif suffix == ".pdf":
-        fig.savefig(out, metadata={"CreationDate": None, "Producer": None, "Creator": None})
-    else:
-        fig.savefig(out, metadata={"Date": None, "Creator": None})
+        raise ParameterError(f"{option}: {Path(out).name}: give a .png, .pdf or .svg file name")
+    return suffix
+
+
+def write_figure(fig, out, option: str = "out") -> Path:
+    """Write ``fig`` to ``out`` atomically: .png at 150 dpi, .pdf or .svg, without
+    creation dates (the same figure gives the same bytes)."""
+    from granmix.atomic import atomic_path
+
+    out = Path(out)
+    suffix = figure_suffix(out, option)
+    options = {".png": {"dpi": 150, "metadata": {"Software": None}},
+               ".pdf": {"metadata": {"CreationDate": None, "Producer": None, "Creator": None}},
+               ".svg": {"metadata": {"Date": None, "Creator": None}}}[suffix]
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, format=suffix[1:], **options)
     return out
+
+
+def _hue_colours(coord, logx):
+    """(ScalarMappable for the colour bar, one colour per hue value): viridis over the
+    values, on a log scale where the axis was log-spaced and positive."""
+    from matplotlib import cm, colors
+
+    values = coord.values.astype(float)
+    log = coord.attrs.get("scale") == "log" and np.all(values > 0)
+    lo, hi = float(values.min()), float(values.max())
+    if hi == lo:
+        hi = lo + 1.0
+    norm = colors.LogNorm(lo, hi) if log else colors.Normalize(lo, hi)
+    mappable = cm.ScalarMappable(norm=norm, cmap="viridis")
+    return mappable, [mappable.to_rgba(v) for v in values]

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import csv as _csv
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -23,19 +24,79 @@ import xarray as xr
 from granmix.atomic import atomic_path, atomic_write_text
 from granmix.sweep.spec import SweepSpec
 
-__all__ = ["assemble", "write_netcdf", "write_csv", "open_results"]
+__all__ = ["assemble", "write_netcdf", "write_csv", "open_results", "CONVENTIONS",
+           "FILL_INT"]
+
+#: global attribute naming the metadata conventions the file follows
+CONVENTIONS = "CF-1.10"
+#: ``units`` of the quantities in the spec's own units (k_B = 1), which CF's
+#: dimensionless "1" stands for; the ``comment`` says what they are relative to
+_SPEC_UNITS = ("in the spec's units: masses, diameters and number densities as given "
+               "(m1 = sigma1 = n1 = 1 unless set), k_B = 1")
+_AXIS_NAMES = {
+    "dim": "space dimension d",
+    "mass_ratio": "mass ratio m2/m1",
+    "size_ratio": "size ratio sigma2/sigma1",
+    "density_ratio": "number density ratio n2/n1",
+    "material_density_ratio": "material density ratio rho2/rho1",
+    "alpha": "restitution coefficient alpha",
+    "chi": "pair correlation model",
+    "packing": "packing fraction phi",
+    "heating": "heating mechanism",
+    "noise": "white-noise strength xi0^2",
+    "temperature": "bath or mixture temperature",
+    "bath": "bath species number",
+    "tracer": "tracer species number",
+}
+#: axes whose values are in the spec's units rather than pure numbers
+_DIMENSIONAL_AXES = ("mass", "diameter", "density", "noise", "temperature")
+
+
+def _axis_attrs(axis) -> dict:
+    """``long_name``, ``units`` (and ``comment``) of an axis coordinate."""
+    name = axis.name
+    m = re.match(r"^(mass|diameter|density)([0-9]+)$", name)
+    pair = re.match(r"^alpha([0-9])([0-9])$", name)
+    if m:
+        long = {"mass": "mass m", "diameter": "diameter sigma",
+                "density": "number density n"}[m.group(1)] + m.group(2)
+    elif pair:
+        long = f"restitution coefficient alpha{pair.group(1)}{pair.group(2)}"
+    else:
+        long = _AXIS_NAMES.get(name, name.replace("_", " "))
+    attrs = {"long_name": long, "units": "1", "scale": axis.scale}
+    if (m or name in _DIMENSIONAL_AXES) and not axis.categorical:
+        attrs["comment"] = _SPEC_UNITS
+    return attrs
+
+
+def _var_attrs(long_name: str, units: str = "1", spec_units: bool = False) -> dict:
+    attrs = {"long_name": long_name, "units": units}
+    if spec_units:
+        attrs["comment"] = _SPEC_UNITS
+    return attrs
+
 
 _DSMC_VARS = {
+    # variable: (record field, per-species?, attributes)
     # variable: (record field, per-species?, long name)
-    "dsmc_temperature_ratio": ("temperature_ratio", "", "T1/T2 from DSMC"),
-    "dsmc_temperature_ratio_err": ("temperature_ratio_err", "", "standard error of T1/T2 (DSMC)"),
-    "dsmc_temperatures": ("temperatures", "species", "species temperatures from DSMC"),
-    "dsmc_temperatures_err": ("temperatures_err", "species", "standard errors (DSMC)"),
-    "dsmc_a2": ("a2", "species", "kurtosis coefficient a2 from DSMC"),
-    "dsmc_a2_err": ("a2_err", "species", "standard error of a2 (DSMC)"),
-    "dsmc_wall_seconds": ("wall_seconds", "", "wall-clock time of the run [s]"),
-    "dsmc_collisions_per_second": ("collisions_per_second", "", "collisions per second"),
+    "dsmc_temperature_ratio": ("temperature_ratio", "", _var_attrs("T1/T2 from DSMC")),
+    "dsmc_temperature_ratio_err": ("temperature_ratio_err", "",
+                                   _var_attrs("standard error of T1/T2 (DSMC)")),
+    "dsmc_temperatures": ("temperatures", "species",
+                          _var_attrs("species temperatures from DSMC", spec_units=True)),
+    "dsmc_temperatures_err": ("temperatures_err", "species",
+                              _var_attrs("standard errors of the species temperatures (DSMC)",
+                                         spec_units=True)),
+    "dsmc_a2": ("a2", "species", _var_attrs("kurtosis coefficient a2 from DSMC")),
+    "dsmc_a2_err": ("a2_err", "species", _var_attrs("standard error of a2 (DSMC)")),
+    "dsmc_wall_seconds": ("wall_seconds", "", _var_attrs("wall-clock time of the run", "s")),
+    "dsmc_collisions_per_second": ("collisions_per_second", "",
+                                   _var_attrs("accepted collisions per second", "s-1")),
 }
+#: integer variables where DSMC did not run hold this, declared as their _FillValue
+FILL_INT = -1
+_INTEGER_VARS = ("dsmc_collisions", "dsmc_seed")
 
 
 def _coord(axis):
@@ -54,20 +115,24 @@ def assemble(spec: SweepSpec, theory: dict | None, points: dict) -> xr.Dataset:
     dims = spec.dims
     shape = spec.shape
     n = spec.n_species
-    coords = {a.name: (a.name, _coord(a), {"scale": a.scale}) for a in spec.axes}
-    coords["species"] = ("species", np.arange(1, n + 1))
+    coords = {a.name: (a.name, _coord(a), _axis_attrs(a)) for a in spec.axes}
+    coords["species"] = ("species", np.arange(1, n + 1), _var_attrs("species number"))
     data = {}
     if theory is not None:
         data["temperature_ratio"] = (dims, theory["temperature_ratio"],
-                                     {"long_name": "T1/T2, Gaussian kinetic theory"})
+                                     _var_attrs("T1/T2, Gaussian kinetic theory"))
         data["temperatures"] = (dims + ("species",), theory["temperatures"],
-                                {"long_name": "species temperatures, kinetic theory"})
+                                _var_attrs("species temperatures, kinetic theory",
+                                           spec_units=True))
         data["cooling_rates"] = (dims + ("species",), theory["cooling_rates"],
-                                 {"long_name": "collisional cooling rates, kinetic theory"})
+                                 _var_attrs("collisional cooling rates, kinetic theory",
+                                            spec_units=True))
         data["theory_success"] = (dims, theory["theory_success"].astype(bool),
-                                  {"long_name": "whether a unique steady state was found"})
+                                  _var_attrs("whether a unique steady state was found"))
     attrs = {
+        "Conventions": CONVENTIONS,
         "title": spec.data.get("title", "granmix sweep"),
+        "source": f"granmix {__version__}",
         "spec": spec.text,
         "spec_json": spec.to_json(),
         "spec_hash": spec.hash,
@@ -79,7 +144,8 @@ def assemble(spec: SweepSpec, theory: dict | None, points: dict) -> xr.Dataset:
     if spec.data.get("description"):
         attrs["description"] = spec.data["description"]
     if spec.dsmc is not None:
-        coords["partner"] = ("partner", np.arange(1, n + 1))
+        coords["partner"] = ("partner", np.arange(1, n + 1),
+                             _var_attrs("second species of a pair"))
         d = spec.dsmc
         attrs.update(dsmc_seed=d.seed, dsmc_particles=d.particles, dsmc_collisions=d.collisions,
                      dsmc_seeds="per point: variable dsmc_seed, child (point index) of "
@@ -88,8 +154,8 @@ def assemble(spec: SweepSpec, theory: dict | None, points: dict) -> xr.Dataset:
             attrs["dsmc_burn_in"] = d.burn_in
         size = spec.n_points
         done = np.zeros(size, dtype=bool)
-        seeds = np.full(size, -1, dtype=np.int64)
-        counts = np.full((size, n, n), -1, dtype=np.int64)
+        seeds = np.full(size, FILL_INT, dtype=np.int64)
+        counts = np.full((size, n, n), FILL_INT, dtype=np.int64)
         arrays = {name: np.full((size, n) if per else size, np.nan)
                   for name, (_, per, _) in _DSMC_VARS.items()}
         for index, record in points.items():
@@ -99,15 +165,18 @@ def assemble(spec: SweepSpec, theory: dict | None, points: dict) -> xr.Dataset:
             counts[index] = np.asarray(res["collisions"], dtype=np.int64).reshape(n, n)
             for name, (key, _, _) in _DSMC_VARS.items():
                 arrays[name][index] = res[key]
-        data["dsmc_done"] = (dims, done.reshape(shape), {"long_name": "whether DSMC ran here"})
-        for name, (_, per, long) in _DSMC_VARS.items():
+        data["dsmc_done"] = (dims, done.reshape(shape), _var_attrs("whether DSMC ran here"))
+        for name, (_, per, var_attrs) in _DSMC_VARS.items():
             extra = ("species",) if per else ()
             data[name] = (dims + extra, arrays[name].reshape(shape + ((n,) if per else ())),
-                          {"long_name": long})
+                          dict(var_attrs))
+        # not run: the declared fill value (kept integer: 63-bit seeds are exact)
         data["dsmc_collisions"] = (dims + ("species", "partner"), counts.reshape(shape + (n, n)),
-                                   {"long_name": "collisions per pair of species (DSMC)"})
+                                   {**_var_attrs("collisions per pair of species (DSMC)"),
+                                    "_FillValue": FILL_INT})
         data["dsmc_seed"] = (dims, seeds.reshape(shape),
-                             {"long_name": "seed of the point's DSMC run (-1: not run)"})
+                             {**_var_attrs("seed of the point's DSMC run"),
+                              "_FillValue": FILL_INT})
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
@@ -124,7 +193,10 @@ def write_netcdf(ds: xr.Dataset, path) -> None:
 
 def open_results(path) -> xr.Dataset:
     """Read a sweep's netCDF file into memory (the file is closed again)."""
-    with xr.open_dataset(path, engine="h5netcdf") as ds:
+    # the integer variables keep their fill value undecoded (as in :func:`assemble`):
+    # xarray's masking would turn them into floats, and 63-bit seeds are not floats
+    with xr.open_dataset(path, engine="h5netcdf",
+                         mask_and_scale={name: False for name in _INTEGER_VARS}) as ds:
         return ds.load()
 
 

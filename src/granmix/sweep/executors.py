@@ -96,10 +96,9 @@ class DaskExecutor:
     @classmethod
     def connect(cls, scheduler: str | None = None, scheduler_file: str | None = None,
                 timeout: float = 30.0) -> DaskExecutor:
-        from distributed import Client
-
         from granmix.mixture import ParameterError
 
+        Client = distributed_module().Client
         try:
             if scheduler_file is not None:
                 client = Client(scheduler_file=str(scheduler_file), timeout=timeout)
@@ -120,8 +119,7 @@ class DaskExecutor:
         return f"Dask cluster {self.client.scheduler.address} ({n} workers)"
 
     def run(self, fn: Callable, tasks: Iterable, *args) -> Iterator[tuple]:
-        from distributed import as_completed
-
+        as_completed = distributed_module().as_completed
         tasks = list(tasks)
         if not tasks:
             return
@@ -155,6 +153,19 @@ class DaskExecutor:
     def close(self):
         if self.owns:
             self.client.close()
+
+
+def distributed_module():
+    """The ``distributed`` package, imported on first use; one clear line where the
+    optional Dask support (``pip install 'granmix[dask]'``) is not installed."""
+    try:
+        import distributed
+    except ImportError:
+        from granmix.mixture import ParameterError
+
+        raise ParameterError("scheduler: Dask cluster support is not installed; "
+                             "pip install 'granmix[dask]'") from None
+    return distributed
 
 
 def _granmix_version():

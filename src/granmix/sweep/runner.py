@@ -94,6 +94,8 @@ def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = 
     out : the netCDF file to write; finished points are kept in
         ``<out>.points/`` (see :mod:`granmix.sweep.store`).
     workers : local processes for DSMC (default: every core this process may use).
+        They are started with ``spawn``: a script that calls this must put its work
+        under ``if __name__ == "__main__":``.
     scheduler, scheduler_file, client : run DSMC on an existing Dask cluster
         instead (address ``tcp://HOST:PORT``, a scheduler file, or a Client).
     connect_timeout : seconds to wait for the scheduler.

@@ -108,6 +108,78 @@ class SteadyState:
             "method": self.method,
         }
 
+    def to_xarray(self):
+        """The result as an :class:`xarray.Dataset`.
+
+        Dimensions: the batch axes of the mixture (named and with the coordinates
+        of the DataArray it was built from, else ``batch_0``, ...), ``species``
+        and ``partner`` (1..N).  Variables: ``temperature_ratio``,
+        ``temperatures`` [energy], ``cooling_rates`` [1/time], ``cooling_rate``,
+        ``mixture_temperature``, ``success``, ``message`` and the mixture's
+        ``mass``, ``diameter``, ``density``, ``restitution``, ``chi``, ``packing``.
+        """
+        from granmix.labels import dataset
+
+        m = self.mixture
+        sp, pair, one = ("species",), ("species", "partner"), "1"
+        return dataset(m, {
+            "temperature_ratio": ((), self.temperature_ratio,
+                                  {"long_name": "temperature ratio T1/T2", "units": one}),
+            "temperatures": (sp, self.temperatures,
+                             {"long_name": "species temperature T_i [energy, k_B = 1]"}),
+            "cooling_rates": (sp, self.cooling_rates,
+                              {"long_name": "collisional cooling rate zeta_i [1/time]"}),
+            "cooling_rate": ((), self.cooling_rate,
+                             {"long_name": "mean cooling rate zeta [1/time]"}),
+            "mixture_temperature": ((), self.mixture_temperature,
+                                    {"long_name": "mixture temperature T [energy]"}),
+            "success": ((), self.success, {"long_name": "steady state found"}),
+            "message": ((), np.asarray(self.message).astype(str), {"long_name": "solver message"}),
+            "mass": (sp, m.mass, {"long_name": "mass m_i [mass]"}),
+            "diameter": (sp, m.diameter, {"long_name": "diameter sigma_i [length]"}),
+            "density": (sp, m.density, {"long_name": "number density n_i [length^-d]"}),
+            "restitution": (pair, m.restitution,
+                            {"long_name": "restitution coefficient alpha_ij", "units": one}),
+            "chi": (pair, m.pair_correlation,
+                    {"long_name": "pair correlation at contact chi_ij", "units": one}),
+            "packing": ((), m.packing, {"long_name": "packing fraction phi", "units": one}),
+        }, {"method": self.method, "heating": _heating_name(self.heating), "dim": m.dim,
+            "chi_model": m.correlation if isinstance(m.correlation, str) else "explicit"})
+
+    def to_dataframe(self):
+        """A :class:`pandas.DataFrame` with one row per batch point and species
+        (index: the batch dimensions and ``species``; pair matrices as columns
+        ``restitution_1``, ... of the partner species)."""
+        from granmix.labels import tidy_table
+
+        return tidy_table(self.to_xarray())
+
+    def _repr_html_(self) -> str:
+        from granmix.labels import html_summary
+
+        heating = _heating_name(self.heating)
+        shape = self.mixture.batch_shape
+        if shape:
+            ok = np.asarray(self.success)
+            ratio = np.asarray(self.temperature_ratio)[ok]
+            facts = [("points", f"{ok.size} ({' x '.join(map(str, shape))})"),
+                     ("steady state found", f"{int(ok.sum())} of {ok.size}"),
+                     ("T1/T2", f"{ratio.min():.6g} .. {ratio.max():.6g}" if ratio.size
+                      else "none")]
+            return html_summary(f"SteadyState ({self.method}, {heating}, "
+                                f"d = {self.mixture.dim})", facts)
+        m = self.mixture
+        facts = [("T1/T2", f"{self.temperature_ratio:.10g}"), ("message", str(self.message))]
+        rows = [(i + 1, f"{m.mass[i]:.6g}", f"{m.diameter[i]:.6g}", f"{m.density[i]:.6g}",
+                 f"{self.temperatures[i]:.8g}", f"{self.cooling_rates[i]:.8g}")
+                for i in range(m.n_species)]
+        return html_summary(f"SteadyState ({self.method}, {heating}, d = {m.dim})", facts,
+                            ("species", "m_i", "sigma_i", "n_i", "T_i", "zeta_i"), rows)
+
+
+def _heating_name(heating) -> str:
+    return getattr(heating, "name", type(heating).__name__)
+
 
 def _plain(x):
     arr = np.asarray(x)
