@@ -60,10 +60,12 @@ def align_inputs(values: dict, n_species: int,
             if d not in _SPECIES_DIMS and d not in dims:
                 dims.append(d)
     try:
-        aligned = xr.broadcast(*labelled.values(), exclude=_SPECIES_DIMS)
-    except ValueError as exc:
-        raise ParameterError(f"{next(iter(labelled))}: labelled inputs do not align: {exc}") \
-            from None
+        # the same coordinates where dimensions are shared: no join fills in NaN
+        exact = xr.align(*labelled.values(), join="exact")
+    except ValueError:
+        raise ParameterError(f"{', '.join(labelled)}: the DataArray inputs have different "
+                             "coordinates along a shared dimension") from None
+    aligned = xr.broadcast(*exact, exclude=_SPECIES_DIMS)
     out = dict(values)
     coords = {}
     for (name, _), arr in zip(labelled.items(), aligned):
