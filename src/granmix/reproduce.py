@@ -150,6 +150,8 @@ def reproduce(out=DEFAULT_OUT, *, quick: bool = False, cache_dir=None, use_cache
               log=None) -> Reproduction:
     """Write the six figures (PNG, PDF, CSV), ``quoted_numbers.csv`` and ``report.md``.
 
+    Parameters
+    ----------
     quick : theory everywhere, DSMC for three points with tiny runs.
     cache_dir : root of the DSMC cache (default :func:`default_cache_dir`);
         ``use_cache=False`` runs without one; ``fresh`` recomputes and overwrites.

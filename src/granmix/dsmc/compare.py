@@ -47,7 +47,7 @@ def compare_with_theory(mixture, heating, result) -> TheoryComparison:
     """The Gaussian theory's steady state of ``mixture`` under ``heating`` and the
     z-scores of the DSMC ``result`` (:class:`~granmix.dsmc.DSMCResult`) against it.
 
-    |z| of a few is expected where the theory is accurate; the Gaussian
+    A ``|z|`` of a few is expected where the theory is accurate; the Gaussian
     approximation itself is off by up to a few 1e-2 at strong inelasticity
     (docs/dsmc.md), which long runs resolve as large z.
     """

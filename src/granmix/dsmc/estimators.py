@@ -48,5 +48,5 @@ def ratio_and_error(num: np.ndarray, den: np.ndarray) -> tuple[float, float]:
 
 
 def kurtosis_from_q(q, dim: int):
-    """a2 = d/(d+2) <c^4>/<c^2>^2 - 1 from q = <|v|^4>/<|v|^2>^2."""
+    """``a2 = d/(d+2) <c^4>/<c^2>^2 - 1`` from ``q = <|v|^4>/<|v|^2>^2``."""
     return dim / (dim + 2.0) * np.asarray(q) - 1.0

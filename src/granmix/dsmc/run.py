@@ -58,6 +58,8 @@ def default_step(mixture: Mixture, heating) -> float:
 class DSMCResult:
     """Result of :func:`simulate` (all arrays over species s = 0..N-1).
 
+    Attributes
+    ----------
     temperature_ratio, temperature_ratio_err : T1/T2 (species 0 over species 1)
         and its standard error (batch means pooled over replicas); NaN for one
         species.

@@ -102,9 +102,9 @@ def cooling_rates(mixture, temperatures, *, density=None) -> np.ndarray:
 def collision_frequency(mixture, temperatures) -> np.ndarray:
     """nu_i [1/time]: collisions per unit time of one particle of species i (Gaussian level).
 
-    nu_i = sum_j chi_ij sigma_ij^(d-1) n_j beta_1 <|g_ij|>, with
+    ``nu_i = sum_j chi_ij sigma_ij^(d-1) n_j beta_1 <|g_ij|>``, with
     beta_1 = pi^((d-1)/2)/Gamma((d+1)/2) the hemisphere integral of sigma.ghat and
-    <|g_ij|> = sqrt(2T_i/m_i + 2T_j/m_j) Gamma((d+1)/2)/Gamma(d/2) the mean
+    ``<|g_ij|> = sqrt(2T_i/m_i + 2T_j/m_j) Gamma((d+1)/2)/Gamma(d/2)`` the mean
     relative speed, so nu_i = sum_j chi_ij sigma_ij^(d-1) n_j pi^((d-1)/2)/Gamma(d/2) g_ij.
     """
     T = np.asarray(temperatures, dtype=float)

@@ -68,10 +68,15 @@ def relax(mixture: Mixture, heating, initial_temperatures, *, times=None, durati
           method: str = "LSODA", rtol: float = 1e-10, atol: float = 1e-12) -> Transient:
     """Integrate the temperature equations from ``initial_temperatures``.
 
+    Parameters
+    ----------
     times : output times (the integration runs from 0 to their maximum), or
     duration : total time; None gives 200 mean collision times at the start
         (long enough to reach a steady state from any reasonable start).
     method : a :func:`scipy.integrate.solve_ivp` method name.
+
+    Notes
+    -----
     Held species (elastic bath, tracer bath) start at, and stay at, the bath
     temperature.
     """
@@ -115,7 +120,7 @@ def relax_to_steady(mixture: Mixture, heating, initial_temperatures, *, tol: flo
     Free cooling is integrated as the Gaussian thermostat (same steady ratios,
     fixed mixture temperature).  Time grows by factors of 10, from 10 mean
     collision times up to ``max_collision_times``, until
-    max_i |d ln T_i/dt| / nu_min < tol.  Returns (temperatures, nfev, converged).
+    ``max_i |d ln T_i/dt| / nu_min < tol``.  Returns (temperatures, nfev, converged).
     """
     if isinstance(heating, FreeCooling):
         heating = GaussianThermostat(temperature=heating.temperature)
