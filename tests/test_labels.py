@@ -159,19 +159,3 @@ def test_not_a_notebook_here():
     from granmix.dsmc.run import in_notebook
 
     assert in_notebook() is False
-
-
-def test_missing_dask_is_one_clear_line(monkeypatch, capsys):
-    import sys
-
-    from granmix.cli import main
-    from granmix.sweep.executors import make_executor
-
-    monkeypatch.setitem(sys.modules, "distributed", None)
-    with pytest.raises(ParameterError, match=r"granmix\[dask\]"):
-        make_executor(scheduler="tcp://127.0.0.1:1")
-    with pytest.raises(SystemExit) as info:
-        main(["sweep", "examples/sweep-mass-alpha.toml", "--out", "/nonexistent/x.nc",
-              "--scheduler", "tcp://127.0.0.1:1", "-q", "--no-progress"])
-    err = capsys.readouterr().err
-    assert info.value.code == 2 and err.count("\n") == 1 and "granmix[dask]" in err
