@@ -9,6 +9,7 @@ import pytest
 import xarray as xr
 
 from granmix.sweep import open_results, parse_spec, run_sweep
+from granmix.sweep.assemble import CONVENTIONS
 
 SPEC = textwrap.dedent("""\
     title = "cf"
@@ -29,9 +30,11 @@ SPEC = textwrap.dedent("""\
 
 @pytest.fixture(scope="module")
 def netcdf(tmp_path_factory):
-    out = tmp_path_factory.mktemp("cf") / "res.nc"
-    run_sweep(parse_spec(SPEC, source="cf.toml"), out, workers=1)
-    return out
+    """The sweep's file, written once for the module (plain xarray reads it in the tests)."""
+    folder = tmp_path_factory.mktemp("cf")
+    ds = run_sweep(parse_spec(SPEC, source="cf.toml"), folder / "res.nc", workers=1)
+    assert ds.attrs["Conventions"] == CONVENTIONS  # the Dataset in memory says the same
+    return folder / "res.nc"
 
 
 def test_every_variable_and_coordinate_has_units_and_a_long_name(netcdf):
