@@ -10,15 +10,16 @@ import sys
 import tomllib
 from pathlib import Path
 
-import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 
 
 def test_docs_build_with_executed_notebooks(tmp_path):
-    pytest.importorskip("sphinx")
-    pytest.importorskip("myst_nb")
+    # the test extra installs the docs toolchain: a missing piece fails here, never skips
+    import myst_nb  # noqa: F401
+    import sphinx  # noqa: F401
+
     out = tmp_path / "html"
     env = dict(os.environ, PYTHONWARNINGS="ignore::DeprecationWarning")
     proc = subprocess.run(
@@ -63,7 +64,7 @@ def test_one_version_everywhere():
 
 
 def test_citation_names_the_paper():
-    yaml = pytest.importorskip("yaml")
+    import yaml  # through myst-parser, in the docs extra
     data = yaml.safe_load((ROOT / "CITATION.cff").read_text())
     assert data["cff-version"].startswith("1.2")
     paper = data["references"][0]

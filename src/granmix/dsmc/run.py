@@ -146,7 +146,7 @@ class DSMCResult:
         """The result as an :class:`xarray.Dataset`.
 
         Dimensions ``species`` and ``partner`` (1..N), ``time`` (the time series of
-        replica 0, collisions per particle... in the run's time unit) and
+        replica 0, in the time unit of the mixture's own units) and
         ``velocity`` (histogram bin centres of c = v_x/v0_s).  Scalars (ratio,
         cooling rate) are 0-d variables; run sizes and statistics are attributes.
         """
@@ -157,7 +157,7 @@ class DSMCResult:
         sp, one = ("species",), "1"
         centres = 0.5 * (self.histogram_edges[1:] + self.histogram_edges[:-1])
         coords = species_coords(len(self.temperatures))
-        coords["time"] = ("time", self.time, {"long_name": "time [1/(collision frequency)]"})
+        coords["time"] = ("time", self.time, {"long_name": "time [time, the mixture's units]"})
         coords["velocity"] = ("velocity", centres,
                               {"long_name": "scaled velocity component c = v_x/v0_i",
                                "units": one})
