@@ -38,8 +38,12 @@ def test_local_sweep_with_dsmc_needs_no_dask(no_dask, tmp_path):
     spec = parse_spec("""
         [axes]
         mass_ratio = [1.0, 2.0]
-        [compute]
-        dsmc = {particles = 600, collisions = 4, burn_in = 1, seed = 1, points = [{mass_ratio = 2.0}]}
+        [compute.dsmc]
+        particles = 600
+        collisions = 4
+        burn_in = 1
+        seed = 1
+        points = [{mass_ratio = 2.0}]
         """, source="local.toml")
     ds = run_sweep(spec, tmp_path / "local.nc", workers=1)
     assert int(ds["dsmc_done"].sum()) == 1
