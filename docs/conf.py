@@ -5,8 +5,6 @@ Build (offline, warnings as errors, notebooks executed):
     python -m sphinx -W --keep-going -b html docs docs/_build/html
 """
 
-import os
-
 import granmix
 
 project = "granmix"
@@ -30,14 +28,11 @@ source_suffix = {".md": "myst-nb", ".ipynb": "myst-nb"}
 exclude_patterns = ["_build", "**.ipynb_checkpoints", "figures"]
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence"]
 myst_heading_anchors = 3
-# the pages are also read on GitHub, where links to source files and figures work;
-# Sphinx cannot resolve those
-suppress_warnings = ["myst.xref_missing", "myst.header"]
 
 # notebooks: run on every build, any error fails it
 nb_execution_mode = "force"
 nb_execution_raise_on_error = True
-nb_execution_timeout = int(os.environ.get("GRANMIX_DOCS_TIMEOUT", "300"))
+nb_execution_timeout = 300
 nb_execution_show_tb = True
 nb_merge_streams = True
 
