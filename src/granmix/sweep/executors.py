@@ -100,8 +100,6 @@ class DaskExecutor:
     @classmethod
     def connect(cls, scheduler: str | None = None, scheduler_file: str | None = None,
                 timeout: float = 30.0) -> DaskExecutor:
-        from distributed import Client
-
         from granmix.mixture import ParameterError
 
         if not (isinstance(timeout, (int, float)) and math.isfinite(timeout) and timeout > 0):
@@ -109,6 +107,7 @@ class DaskExecutor:
                                                     f"{timeout!r}")
         what = "scheduler-file" if scheduler_file is not None else "scheduler"
         target = scheduler_file if scheduler_file is not None else scheduler
+        Client = distributed_module().Client
         if scheduler_file is not None:
             # read the file here: Client(scheduler_file=...) waits for a missing file
             # forever and fails on a bad one with an assertion
@@ -128,8 +127,7 @@ class DaskExecutor:
         return f"Dask cluster {self.client.scheduler.address} ({n} workers)"
 
     def run(self, fn: Callable, tasks: Iterable, *args) -> Iterator[tuple]:
-        from distributed import as_completed
-
+        as_completed = distributed_module().as_completed
         tasks = list(tasks)
         if not tasks:
             return
@@ -185,6 +183,17 @@ def _scheduler_address(path) -> str:
         raise ParameterError("scheduler-file", f"{path} has no scheduler address "
                                                "(expected JSON with \"address\": \"tcp://...\")")
     return address
+def distributed_module():
+    """The ``distributed`` package, imported on first use; one clear line where the
+    optional Dask support (``pip install 'granmix[dask]'``) is not installed."""
+    try:
+        import distributed
+    except ImportError:
+        from granmix.mixture import ParameterError
+
+        raise ParameterError("scheduler: Dask cluster support is not installed; "
+                             "pip install 'granmix[dask]'") from None
+    return distributed
 
 
 def _granmix_version():
