@@ -257,7 +257,9 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
     resume : continue from ``checkpoint`` if it exists (else start afresh,
         saying so in ``messages``).  A resumed run gives the uninterrupted
         run's result bit for bit.
-    progress : show a progress bar on stderr (after 2 s, only on a terminal).
+    progress : show a progress bar on stderr (after 2 s, only on a terminal); or a
+        callable, called with the fraction done (0 to 1) after every kernel call
+        (an exception it raises stops the run and propagates).
     samples : interval of the returned time series, collisions per particle.
     step : collisions per particle between two sweeps (heating applied,
         speed classes rebuilt, temperatures recorded); None: ``default_step``,
@@ -298,7 +300,7 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
     Replica(cfgs[0])  # validate everything here, before any process starts
     paths = [None if checkpoint is None else replica_checkpoint_path(checkpoint, k, workers)
              for k in range(workers)]
-    show = progress and sys.stderr.isatty()
+    show = progress is True and sys.stderr.isatty()
     bar = None
     if show:
         from tqdm import tqdm
@@ -316,6 +318,8 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
             if bar is not None:
                 bar.n = sum(fractions) / workers
                 bar.refresh()
+            if callable(progress):
+                progress(sum(fractions) / workers)
         return report
 
     t_start = time.perf_counter()

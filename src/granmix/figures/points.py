@@ -104,14 +104,18 @@ def _plain(value):
     return value
 
 
-def run_point(case: Case, settings: DSMCSettings, seed: int) -> dict:
-    """Run one DSMC point with the granmix engine and return a JSON-ready record."""
+def run_point(case: Case, settings: DSMCSettings, seed: int, progress=False) -> dict:
+    """Run one DSMC point with the granmix engine and return a JSON-ready record.
+
+    ``case`` is anything with ``mixture()`` and ``heating_object()``;
+    ``progress`` is passed to :func:`granmix.dsmc.simulate`.
+    """
     from granmix.dsmc import simulate
 
     start = time.perf_counter()
     res = simulate(case.mixture(), case.heating_object(), particles=settings.particles,
                    collisions=settings.collisions, burn_in=settings.burn_in, seed=seed,
-                   workers=1, progress=False)
+                   workers=1, progress=progress)
     wall = time.perf_counter() - start
     pairs = np.asarray(res.collisions, dtype=float)  # (N, N), an i-j count at [i,j] and [j,i]
     return {

@@ -1,0 +1,29 @@
+"""``granmix explore``: the kinetic theory live in the browser, DSMC one click away.
+
+A local web application (Starlette, served by uvicorn, plots by plotly.js as
+shipped inside the ``plotly`` Python package: nothing comes from the
+network).  :mod:`granmix.explore.state` reads the URL query (the command
+line's names) through the command line's own parsers,
+:mod:`granmix.explore.curve` solves the curve with
+:func:`granmix.theory.steady_state`, :mod:`granmix.explore.jobs` runs and
+caches DSMC checks as the reproduction does, :mod:`granmix.explore.server`
+is the application.
+"""
+
+from granmix.explore.state import State, build_point, parse_state, to_query
+
+__all__ = ["State", "parse_state", "build_point", "to_query", "create_app", "serve"]
+
+
+def create_app(*args, **kwargs):
+    """The ASGI application (see :func:`granmix.explore.server.create_app`)."""
+    from granmix.explore.server import create_app as _create
+
+    return _create(*args, **kwargs)
+
+
+def serve(*args, **kwargs):
+    """Run the application (see :func:`granmix.cli.explore.serve`)."""
+    from granmix.cli.explore import serve as _serve
+
+    return _serve(*args, **kwargs)
