@@ -12,7 +12,7 @@ import click
 from granmix.mixture import ParameterError
 
 
-def _bind(host: str, port: int) -> socket.socket:
+def bind(host: str, port: int) -> socket.socket:
     """A listening socket on ``host:port`` (port 0: a free one)."""
     try:
         info = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)[0]
@@ -42,7 +42,7 @@ def serve(host: str = "127.0.0.1", port: int = 0, *, open_browser: bool = True,
 
     if not 0 <= port <= 65535:
         raise ParameterError(f"port: must be in 0..65535, got {port}")
-    sock = _bind(host, port)
+    sock = bind(host, port)
     actual = sock.getsockname()[1]
     shown = f"[{host}]" if ":" in host else host
     url = f"http://{shown}:{actual}/"
@@ -94,4 +94,4 @@ def explore(host, port, no_browser, cache, no_cache, max_particles, max_collisio
           limits=Limits(max_particles=max_particles, max_collisions=max_collisions))
 
 
-__all__ = ["explore", "serve"]
+__all__ = ["explore", "serve", "bind"]

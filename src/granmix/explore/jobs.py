@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import multiprocessing as mp
-import queue as queue_module
 import secrets
 import threading
 import time
@@ -85,14 +84,16 @@ def dsmc_request(point: Point, query, limits: Limits):
         seed
 
 
-def _worker(case, settings, seed, out):
-    """Child process: run the point, sending ("progress", f) and ("done", record) or ("error", msg)."""
+def _worker(case, settings, seed, conn):
+    """Child process: run the point, sending ("progress", f), then ("done", record) or ("error", msg)."""
     def progress(fraction):
-        out.put(("progress", float(fraction)))
+        conn.send(("progress", float(fraction)))
     try:
-        out.put(("done", run_point(case, settings, seed, progress=progress)))
+        conn.send(("done", run_point(case, settings, seed, progress=progress)))
     except Exception as exc:  # noqa: BLE001 - reported to the page as a message
-        out.put(("error", str(exc) or type(exc).__name__))
+        conn.send(("error", str(exc) or type(exc).__name__))
+    finally:
+        conn.close()
 
 
 class Job:
@@ -180,32 +181,35 @@ class Jobs:
                 job.state, job.message = "cancelled", "cancelled before it started"
                 return
             job.state = "running"
-            out = self._ctx.Queue()
+            receive, send = self._ctx.Pipe(duplex=False)
             proc = self._ctx.Process(target=_worker,
-                                     args=(job.case, job.settings, job.seed, out), daemon=True)
+                                     args=(job.case, job.settings, job.seed, send), daemon=True)
             proc.start()
+            send.close()  # the child's end: EOF here once the child has gone
             try:
-                self._follow(job, proc, out)
+                self._follow(job, proc, receive)
+            except Exception as exc:  # noqa: BLE001 - never leave a job "running"
+                job.state, job.message = "failed", str(exc) or type(exc).__name__
             finally:
                 if proc.is_alive():
                     proc.terminate()
                 proc.join()
-                out.close()
-                out.join_thread()
+                receive.close()
 
-    def _follow(self, job: Job, proc, out):
+    def _follow(self, job: Job, proc, conn):
         while True:
             if job.cancel_requested.is_set():
                 job.state, job.message = "cancelled", "cancelled"
                 return
-            try:
-                kind, value = out.get(timeout=0.1)
-            except queue_module.Empty:
-                if not proc.is_alive() and out.empty():
-                    job.state = "failed"
-                    job.message = f"the DSMC process ended (exit code {proc.exitcode})"
-                    return
+            if not conn.poll(0.1):
                 continue
+            try:
+                kind, value = conn.recv()
+            except (EOFError, OSError):
+                proc.join(timeout=5)
+                job.state = "failed"
+                job.message = f"the DSMC process ended (exit code {proc.exitcode})"
+                return
             if kind == "progress":
                 job.progress = value
             elif kind == "error":

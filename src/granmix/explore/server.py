@@ -18,9 +18,12 @@ never a traceback.  Nothing is fetched from the network.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import math
+import threading
+import time
 from pathlib import Path
 
 from starlette.applications import Starlette
@@ -37,7 +40,7 @@ from granmix.explore.state import (AXES, QUANTITIES, FieldError, State, build_po
                                    parse_state, to_query)
 from granmix.mixture import ParameterError
 
-__all__ = ["create_app", "STATIC", "plotly_js_path"]
+__all__ = ["create_app", "STATIC", "plotly_js_path", "running"]
 
 STATIC = Path(__file__).resolve().parent / "static"
 
@@ -151,3 +154,29 @@ def create_app(cache_dir=None, limits: Limits = Limits()) -> Starlette:
     app = Starlette(routes=routes)
     app.state.jobs = jobs
     return app
+
+
+@contextlib.contextmanager
+def running(app=None, host: str = "127.0.0.1", port: int = 0, timeout: float = 30.0):
+    """Serve ``app`` (default: :func:`create_app` without a cache) in a background thread;
+    yield its URL, stop it on exit.  For tests and benchmarks."""
+    import uvicorn
+
+    from granmix.cli.explore import bind
+
+    sock = bind(host, port)
+    server = uvicorn.Server(uvicorn.Config(app or create_app(), log_level="warning",
+                                           lifespan="off"))
+    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
+    thread.start()
+    end = time.monotonic() + timeout
+    while not server.started:
+        if not thread.is_alive() or time.monotonic() > end:
+            raise RuntimeError("the explore server did not start")
+        time.sleep(0.01)
+    try:
+        yield f"http://{host}:{sock.getsockname()[1]}/"
+    finally:
+        server.should_exit = True
+        thread.join(timeout)
+        sock.close()
