@@ -202,7 +202,7 @@ function showErrors(errors) {
 function changed() {
   changeStart = performance.now();
   clearTimeout(pendingTimer);
-  pendingTimer = setTimeout(update, 40);
+  pendingTimer = setTimeout(update, 10);
 }
 
 async function update() {
