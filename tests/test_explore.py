@@ -317,3 +317,30 @@ def test_dsmc_cancel(client, tmp_path):
     assert state["state"] == "cancelled"
     assert not list((tmp_path / "dsmc").rglob("*.json"))  # nothing cached
     assert client.get("/api/dsmc/nope").status_code == 404
+
+
+# ------------------------------------------------------------------ command line
+def test_cli_bad_options_exit_2(capsys):
+    from granmix.cli import main
+
+    for args, name in ((["--port", "70000"], "port"), (["--max-particles", "3"],
+                                                        "max-particles")):
+        with pytest.raises(SystemExit) as info:
+            main(["explore", "--no-browser", *args])
+        assert info.value.code == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith(f"Error: {name}:") and "\n" not in err
+
+
+def test_cli_port_in_use_is_one_line(capsys):
+    from granmix.cli import main
+    from granmix.cli.explore import bind
+
+    sock = bind("127.0.0.1", 0)
+    try:
+        with pytest.raises(SystemExit) as info:
+            main(["explore", "--no-browser", "--port", str(sock.getsockname()[1])])
+    finally:
+        sock.close()
+    assert info.value.code == 2
+    assert capsys.readouterr().err.startswith("Error: port: cannot listen on 127.0.0.1:")

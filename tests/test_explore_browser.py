@@ -80,7 +80,8 @@ def test_page_in_chromium(browser, server, capsys):
     problems = []
     page.on("pageerror", lambda exc: problems.append(str(exc)))
     outside = []
-    page.on("request", lambda req: None if req.url.startswith(server) else outside.append(req.url))
+    local = (server, "blob:" + server, "data:")
+    page.on("request", lambda req: None if req.url.startswith(local) else outside.append(req.url))
 
     # a URL with parameters shows that point: the value of granmix ratio
     page.goto(server + "?dim=3&mass=1,3.6&alpha=0.85&heating=white-noise")
@@ -132,6 +133,15 @@ def test_page_in_chromium(browser, server, capsys):
     assert dsmc["x"] == [2.0] and dsmc["error_y"]["array"][0] > 0
     assert abs(float(page.get_attribute("#dsmc-result", "data-z"))) < 6
     assert page.evaluate("document.getElementById('dsmc-progress').value") == 1
+
+    # exports: the figure as SVG and PNG (drawn by plotly.js in the page), the curve as CSV
+    for button, head in (("#export-svg", b"<svg"), ("#export-png", b"\x89PNG")):
+        with page.expect_download() as info:
+            page.click(button)
+        assert Path(info.value.path()).read_bytes().startswith(head)
+    with page.expect_download() as info:
+        page.click("#export-csv")
+    assert Path(info.value.path()).read_text().startswith("mass-ratio,T1/T2\n")
 
     assert not problems, problems
     assert not outside, outside  # offline: every request went to granmix's own server
