@@ -344,3 +344,25 @@ def test_cli_port_in_use_is_one_line(capsys):
         sock.close()
     assert info.value.code == 2
     assert capsys.readouterr().err.startswith("Error: port: cannot listen on 127.0.0.1:")
+
+
+def test_simulate_reports_progress_to_a_callable():
+    from granmix.dsmc import simulate
+
+    seen = []
+    mix = Mixture.create([1.0, 2.0], restitution=0.8)
+    res = simulate(mix, WhiteNoise(), particles=200, collisions=6, burn_in=2, seed=4,
+                   progress=seen.append)
+    assert seen[0] == 0.0 and seen[-1] == 1.0 and seen == sorted(seen) and len(seen) >= 3
+    again = simulate(mix, WhiteNoise(), particles=200, collisions=6, burn_in=2, seed=4)
+    assert again.temperature_ratio == res.temperature_ratio  # reporting changes nothing
+
+    class Stop(Exception):
+        pass
+
+    def stop(fraction):
+        if fraction > 0:
+            raise Stop
+    with pytest.raises(Stop):
+        simulate(mix, WhiteNoise(), particles=200, collisions=6, burn_in=2, seed=4,
+                 progress=stop)

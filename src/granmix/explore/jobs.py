@@ -135,6 +135,9 @@ class Job:
 class Jobs:
     """The server's DSMC jobs: one per page at a time, one running at a time."""
 
+    #: finished jobs kept for their pages to read (the oldest are forgotten)
+    KEEP = 200
+
     def __init__(self, cache_dir=None, limits: Limits = Limits()):
         self.cache = PointCache(cache_dir)
         self.limits = limits
@@ -157,6 +160,9 @@ class Jobs:
                                  "cancel it or wait for it")
             job = Job(page, case, settings, seed, key, value)
             self._jobs[job.id] = job
+            finished = [j for j in self._jobs.values() if not j.active]
+            for old in finished[:max(0, len(finished) - self.KEEP)]:  # oldest first
+                del self._jobs[old.id]
         record = self.cache.get(key)
         if record is not None:
             job.record, job.cached, job.progress, job.state = record, True, 1.0, "done"
