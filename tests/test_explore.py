@@ -366,3 +366,25 @@ def test_simulate_reports_progress_to_a_callable():
     with pytest.raises(Stop):
         simulate(mix, WhiteNoise(), particles=200, collisions=6, burn_in=2, seed=4,
                  progress=stop)
+
+
+def test_cli_serves_prints_its_url_and_stops_on_ctrl_c(tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "granmix", "explore", "--no-browser",
+                             "--cache", str(tmp_path)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()
+        assert line.startswith("granmix explore: http://127.0.0.1:")
+        url = line.split()[2]
+        body = Client(url).get("/api/curve", {"mass": "1,3.6", "alpha": "0.85"}).json()
+        assert f"{body['curve']['temperature_ratio']:.6g}" == "0.700665"
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+        proc.stdout.close()
+        proc.stderr.close()
+    assert proc.returncode == 0 and "Traceback" not in err

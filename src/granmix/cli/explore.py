@@ -55,6 +55,8 @@ def serve(host: str = "127.0.0.1", port: int = 0, *, open_browser: bool = True,
         threading.Timer(0.5, webbrowser.open, args=(url,)).start()
     try:
         server.run(sockets=[sock])
+    except KeyboardInterrupt:  # Ctrl+C: uvicorn has shut down cleanly and re-raised it
+        click.echo("granmix explore: stopped", err=True)
     finally:
         sock.close()
 

@@ -370,7 +370,11 @@ async function start() {
     if (ev.target.tagName === "SELECT") { showHeatingFields(); changed(); }
   });
   $("add-species").addEventListener("click", () => { addSpecies(); renumber(); changed(); });
-  $("alpha-mode").addEventListener("change", showHeatingFields);
+  $("alpha-mode").addEventListener("change", () => {
+    // the alpha axis sets every pair: with alpha per pair, plot against one pair's
+    if ($("alpha-mode").value === "pairs" && $("x").value === "alpha") $("x").value = "alpha12";
+    showHeatingFields();
+  });
   $("copy-link").addEventListener("click", copyLink);
   $("export-png").addEventListener("click", () => exportImage("png"));
   $("export-svg").addEventListener("click", () => exportImage("svg"));
