@@ -84,13 +84,15 @@ def explore(host, port, no_browser, cache, no_cache, max_particles, max_collisio
 
       granmix explore --no-browser
     """
-    from granmix.explore.jobs import Limits
-    from granmix.reproduce import default_cache_dir
-
+    if not 0 <= port <= 65535:
+        raise ParameterError(f"port: must be in 0..65535, got {port}")
     if max_particles < 100:
         raise ParameterError(f"max-particles: must be >= 100, got {max_particles}")
     if not max_collisions > 0:
         raise ParameterError(f"max-collisions: must be > 0, got {max_collisions:g}")
+    from granmix.explore.jobs import Limits
+    from granmix.reproduce import default_cache_dir
+
     root = None if no_cache else (Path(cache) if cache else default_cache_dir()) / "dsmc"
     serve(host, port, open_browser=not no_browser, cache_dir=root,
           limits=Limits(max_particles=max_particles, max_collisions=max_collisions))

@@ -268,6 +268,16 @@ async function draw() {
     legend: {orientation: "h", y: -0.2},
     showlegend: true,
   };
+  // a flat curve (gamma independent of the axis) would show its rounding noise: widen it
+  const finite = c.y.flat().concat(c.point_y).filter((v) => v !== null && Number.isFinite(v));
+  if (finite.length) {
+    const lo = Math.min(...finite), hi = Math.max(...finite);
+    const mid = 0.5 * (lo + hi);
+    if (hi - lo <= 1e-9 * Math.max(Math.abs(mid), 1e-300)) {
+      const half = 0.05 * Math.abs(mid) || 1;
+      layout.yaxis.range = [mid - half, mid + half];
+    }
+  }
   await Plotly.react("plot", traces, layout, {displaylogo: false, responsive: true});
   $("plot").classList.remove("stale");
   $("plot").dataset.revision = String(++window.granmix.redraws);
