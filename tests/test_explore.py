@@ -53,6 +53,12 @@ def test_pair_alphas_and_heating_species():
     assert point(heating="tracer", tracer="2", temperature="3").heating == Tracer(1, 3.0)
 
 
+def test_default_axis_follows_the_alpha_given():
+    assert point().axis == "alpha"
+    assert point(alpha11="0.7", alpha22="0.9", alpha12="0.8").axis == "alpha12"
+    assert point(mass="1", alpha11="0.7").axis == "alpha11"
+
+
 def test_packing_makes_density_a_composition():
     p = point(mass="1,2", density="1,3", packing="0.2", chi="bmcsl")
     assert float(p.mixture.packing) == pytest.approx(0.2, rel=1e-14)

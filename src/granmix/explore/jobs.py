@@ -66,7 +66,7 @@ def dsmc_request(point: Point, query, limits: Limits):
     if heating.name not in DSMC_HEATINGS:
         raise FieldError("heating", f"heating: DSMC supports {', '.join(DSMC_HEATINGS)}, "
                          f"not {heating.name}")
-    particles = _integer("particles", str(query.get("particles", "2000")).strip())
+    particles = _integer("particles", str(query.get("particles", "20000")).strip())
     collisions = _number("collisions", str(query.get("collisions", "50")).strip())
     seed = _integer("seed", str(query.get("seed", "1")).strip())
     if not limits.min_particles <= particles <= limits.max_particles:

@@ -95,11 +95,11 @@ class State:
     bath: str = "2"
     tracer: str = "1"
     closure: str = "gaussian"
-    x: str = "alpha"
+    x: str = ""  # empty: alpha, or alpha12 (alpha11 for one species) with alpha per pair
     xmin: str = ""
     xmax: str = ""
     y: str = "ratio"
-    ratio: str = "12"
+    ratio: str = ""  # empty: 12 (11 for one species)
 
 
 _SIMPLE = tuple(f.name for f in fields(State) if f.name != "alpha_pairs")
@@ -138,7 +138,7 @@ def to_query(state: State) -> dict:
     for name in _SIMPLE:
         value = getattr(state, name)
         if value != "" and (value != getattr(default, name) or name in ("dim", "mass",
-                                                                          "heating", "x")):
+                                                                          "heating")):
             out[name] = value
     if state.alpha_pairs:
         out.pop("alpha", None)
@@ -211,7 +211,7 @@ def build_point(state: State) -> Point:
         raise
     except ParameterError as exc:
         raise FieldError(field_of(exc), str(exc)) from None
-    axis = state.x or "alpha"
+    axis = state.x or (("alpha12" if n >= 2 else "alpha11") if state.alpha_pairs else "alpha")
     match = _PAIR.match(axis)
     if match:
         i, j = int(match.group(1)), int(match.group(2))
@@ -230,7 +230,7 @@ def build_point(state: State) -> Point:
                          f"{', '.join(QUANTITIES)}")
     pair = (0, 1)
     if state.y == "ratio":
-        text = state.ratio or "12"
+        text = state.ratio or ("12" if n >= 2 else "11")
         if not (len(text) == 2 and text.isdigit()):
             raise FieldError("ratio", f"ratio: {text!r} must be two species digits like '12'")
         pair = (int(text[0]) - 1, int(text[1]) - 1)

@@ -154,6 +154,7 @@ function controlsFromQuery(q) {
   speciesDependent();
   for (const k of pairKeys) { const el = $(k); if (el) el.value = q.get(k); }
   for (const name of ["bath", "tracer", "x", "y", "ratio"]) if (q.has(name)) setChoice(name, q.get(name));
+  if (!q.has("x") && pairKeys.length) $("x").value = speciesCount() > 1 ? "alpha12" : "alpha11";
   showHeatingFields();
 }
 
