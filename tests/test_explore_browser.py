@@ -106,6 +106,8 @@ def test_page_in_chromium(browser, server, capsys):
     assert float(page.text_content("#temperature-ratio")) == float(f"{expected2:.6g}")
     assert "mass=1,2" in page.url and "x=mass-ratio" in page.url
     assert page.input_value("#share-url") == page.url
+    page.click("#copy-link")
+    page.wait_for_function("document.getElementById('copy-status').textContent.length > 0")
 
     # a bad value: an inline message next to the control, no number shown
     page.fill("#alpha", "1.5")
