@@ -379,6 +379,8 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
         run's result bit for bit.
     progress : show a progress bar after 2 s: on stderr on a terminal, a widget in
         a Jupyter notebook (``tqdm.auto``); nothing when stderr is a file or a pipe.
+        Or a callable, called with the fraction done (0 to 1) after every kernel
+        call (an exception it raises stops the run and propagates).
     samples : interval of the returned time series, collisions per particle.
     step : collisions per particle between two sweeps (heating applied,
         speed classes rebuilt, temperatures recorded); None: ``default_step``,
@@ -438,7 +440,7 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
              for k in range(workers)]
     locks = [_checkpoint_lock(path, cfg, resume, force) for path, cfg in zip(paths, cfgs)
              if path is not None]
-    show = progress and (sys.stderr.isatty() or in_notebook())
+    show = progress is True and (sys.stderr.isatty() or in_notebook())
     bar = None
     if show:
         # tqdm.auto: a widget in Jupyter, text on a terminal
@@ -457,6 +459,8 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
             if bar is not None:
                 bar.n = sum(fractions) / workers
                 bar.refresh()
+            if callable(progress):
+                progress(sum(fractions) / workers)
         return report
 
     t_start = time.perf_counter()
