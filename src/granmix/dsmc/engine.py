@@ -183,6 +183,8 @@ class Config:
 class Replica:
     """One independent DSMC system: set-up and full dynamic state."""
 
+    #: checkpoint format (name, version, engine named in messages)
+    FORMAT, FORMAT_VERSION, ENGINE = FORMAT, FORMAT_VERSION, "DSMC"
     #: names of the dynamic arrays saved in a checkpoint
     STATE = ("v", "layout", "rng", "temps", "tref", "clock", "counts", "tally", "hist",
              "rec_t", "rec_T", "rec_q", "rec_lns", "counts_burn", "progress", "wall")
@@ -342,7 +344,7 @@ class Replica:
     def to_bytes(self) -> bytes:
         arrays = self.state_arrays()
         physics = {k: a for k, a in arrays.items() if k != "wall"}
-        header = {"format": FORMAT, "version": FORMAT_VERSION, "params": self.digest,
+        header = {"format": self.FORMAT, "version": self.FORMAT_VERSION, "params": self.digest,
                   "checksum": _digest(arrays), "physics": _digest(physics)}
         buf = io.BytesIO()
         np.savez(buf, header=np.array(json.dumps(header)), **arrays)
@@ -359,12 +361,13 @@ class Replica:
             raise ParameterError(
                 f"checkpoint: {where} is corrupt or truncated ({type(exc).__name__}: {exc}); "
                 "left untouched") from None
-        if not isinstance(header, dict) or header.get("format") != FORMAT:
-            raise ParameterError(f"checkpoint: {where} is not a granmix DSMC checkpoint")
-        if header.get("version") != FORMAT_VERSION:
+        if not isinstance(header, dict) or header.get("format") != self.FORMAT:
+            raise ParameterError(
+                f"checkpoint: {where} is not a granmix {self.ENGINE} checkpoint")
+        if header.get("version") != self.FORMAT_VERSION:
             raise ParameterError(
                 f"checkpoint: {where} has format version {header.get('version')!r}, "
-                f"this granmix reads version {FORMAT_VERSION}")
+                f"this granmix reads version {self.FORMAT_VERSION}")
         if header.get("params") != self.digest:
             raise ParameterError(
                 f"checkpoint: {where} was written by a run with other parameters "

@@ -160,9 +160,11 @@ def _check_number(name, value, minimum, integer=False, allow_equal=True):
 
 
 # ------------------------------------------------------------- one replica
-def _run_replica(cfg: Config, checkpoint, checkpoint_interval, resume, report=None):
-    """Run one replica to the end; returns (replica, messages, resumed)."""
-    rep = Replica(cfg)
+def _run_replica(cfg: Config, checkpoint, checkpoint_interval, resume, report=None,
+                 factory=Replica):
+    """Run one replica (``factory(cfg)``, any engine's replica with the same
+    advance/checkpoint interface) to the end; returns (replica, messages, resumed)."""
+    rep = factory(cfg)
     messages = []
     resumed = False
     if checkpoint is not None:
@@ -222,12 +224,13 @@ def _summary(rep: Replica) -> dict:
     }
 
 
-def _worker(cfg, checkpoint, interval, resume, queue):
+def _worker(cfg, checkpoint, interval, resume, queue, factory=Replica, summary=_summary):
     try:
         def report(done, total):
             queue.put(("progress", cfg.replica, done, total))
-        rep, messages, resumed = _run_replica(cfg, checkpoint, interval, resume, report)
-        queue.put(("done", cfg.replica, _summary(rep), messages, resumed))
+        rep, messages, resumed = _run_replica(cfg, checkpoint, interval, resume, report,
+                                              factory)
+        queue.put(("done", cfg.replica, summary(rep), messages, resumed))
     except BaseException as exc:  # noqa: BLE001 - sent back to the parent
         queue.put(("error", cfg.replica, exc))
 
@@ -337,10 +340,12 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
                     all_messages, any_resumed, elapsed)
 
 
-def _run_parallel(cfgs, paths, interval, resume, report_for):
+def _run_parallel(cfgs, paths, interval, resume, report_for, factory=Replica,
+                  summary=_summary):
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
-    procs = [ctx.Process(target=_worker, args=(cfg, path, interval, resume, queue), daemon=True)
+    procs = [ctx.Process(target=_worker, args=(cfg, path, interval, resume, queue, factory,
+                                               summary), daemon=True)
              for cfg, path in zip(cfgs, paths)]
     for p in procs:
         p.start()
@@ -355,7 +360,7 @@ def _run_parallel(cfgs, paths, interval, resume, report_for):
             except Exception:  # noqa: BLE001 - queue.Empty: check the workers are alive
                 dead = [p for p in procs if p.exitcode not in (None, 0)]
                 if dead:
-                    raise RuntimeError(f"a DSMC worker died (exit code {dead[0].exitcode})") \
+                    raise RuntimeError(f"a simulation worker died (exit code {dead[0].exitcode})") \
                         from None
                 continue
             kind, k = item[0], item[1]

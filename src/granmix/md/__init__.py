@@ -1,0 +1,16 @@
+"""Event-driven molecular dynamics (EDMD) of inelastic hard-sphere mixtures.
+
+>>> from granmix import Mixture, WhiteNoise
+>>> from granmix.md import simulate
+>>> mix = Mixture.binary(2.0, restitution=0.9, packing=0.2)
+>>> res = simulate(mix, WhiteNoise(), particles=4000)
+>>> res.temperature_ratio, res.chi_measured  # doctest: +SKIP
+
+The real hard-sphere dynamics, beside the kinetic theory
+(:mod:`granmix.theory`) and DSMC (:mod:`granmix.dsmc`): no molecular chaos,
+no formula for chi_ij.  See docs/md.md.
+"""
+
+from granmix.md.engine import Config, Replica
+
+__all__ = ["Config", "Replica"]
