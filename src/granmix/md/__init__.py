@@ -12,5 +12,7 @@ no formula for chi_ij.  See docs/md.md.
 """
 
 from granmix.md.engine import Config, Replica
+from granmix.md.run import DEFAULT_BURN_IN, DEFAULT_STEP, HOMOGENEITY_LIMIT, MDResult, simulate
 
-__all__ = ["Config", "Replica"]
+__all__ = ["simulate", "MDResult", "Config", "Replica", "DEFAULT_BURN_IN", "DEFAULT_STEP",
+           "HOMOGENEITY_LIMIT"]

@@ -213,27 +213,17 @@ def _layer_scan(pv, cell, head, nxt, i, t, g, ig, axis, up, best, bp):
     """Scan the layer of cells that became neighbours after a crossing."""
     L0, L1, L2 = g[0], g[1], g[2]
     cx, cy, cz = _cell_xyz(cell[i], ig)
-    c = np.empty(3, dtype=np.int64)
-    c[0] = cx
-    c[1] = cy
-    c[2] = cz
-    lo = np.empty(3, dtype=np.int64)
-    hi = np.empty(3, dtype=np.int64)
-    for k in range(3):
-        lo[k] = -1
-        hi[k] = 1
-    lo[2] = ig[3]
-    hi[2] = ig[4]
     s = 1 if up else -1
-    lo[axis] = s
-    hi[axis] = s
-    for ox in range(lo[0], hi[0] + 1):
-        x2 = (c[0] + ox) % ig[0]
-        for oy in range(lo[1], hi[1] + 1):
-            y2 = (c[1] + oy) % ig[1]
+    x0, x1 = (s, s) if axis == 0 else (-1, 1)
+    y0, y1 = (s, s) if axis == 1 else (-1, 1)
+    z0, z1 = (s, s) if axis == 2 else (ig[3], ig[4])
+    for ox in range(x0, x1 + 1):
+        x2 = (cx + ox) % ig[0]
+        for oy in range(y0, y1 + 1):
+            y2 = (cy + oy) % ig[1]
             base = (x2 * ig[1] + y2) * ig[2]
-            for oz in range(lo[2], hi[2] + 1):
-                z2 = (c[2] + oz) % ig[2]
+            for oz in range(z0, z1 + 1):
+                z2 = (cz + oz) % ig[2]
                 best, bp = _scan_cell(pv, head, nxt, i, base + z2, t, L0, L1, L2, best, bp)
     return best, bp
 
@@ -631,12 +621,14 @@ def run_steps(pv, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt, kick_t, 
         again = False
         if mode == MODE_WHITE_NOISE and ipar[3] > 0 and (kstep + 1) % ipar[3] == 0:
             for i in range(n):
+                _advance(pv, i, t)  # positions at t with the old velocities
                 for k in range(dim):
                     pv[i, 3 + k] -= ucom[k]
             again = True
         elif mode == MODE_FREE_COOLING and tmix < 0.25 * t_target:
             f = math.sqrt(t_target / tmix)
             for i in range(n):
+                _advance(pv, i, t)
                 for k in range(dim):
                     pv[i, 3 + k] = (pv[i, 3 + k] - ucom[k]) * f
             tmix = t_target
