@@ -21,6 +21,7 @@ COMMANDS = {
     "sweep": "granmix.cli.sweep:sweep",
     "plot": "granmix.cli.plot:plot",
     "dsmc": "granmix.cli.dsmc:dsmc",
+    "md": "granmix.cli.md:md",
 }
 
 

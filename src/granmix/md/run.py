@@ -23,7 +23,7 @@ from granmix.mixture import Mixture, ParameterError, sphere_volume
 __all__ = ["simulate", "MDResult", "DEFAULT_BURN_IN", "DEFAULT_STEP", "HOMOGENEITY_LIMIT"]
 
 #: collisions per particle discarded first when ``burn_in=None`` (the lattice melts)
-DEFAULT_BURN_IN = 20.0
+DEFAULT_BURN_IN = 50.0
 #: collisions per particle between two records
 DEFAULT_STEP = 1.0
 #: a homogeneity index (coarse-grained flow energy over equipartition, or
@@ -146,7 +146,7 @@ def simulate(mixture: Mixture, heating, *, particles: int = 4000, collisions: fl
     particles, collisions, burn_in, seed, workers, checkpoint,
     checkpoint_interval, resume, progress, samples, initial_temperatures :
         as in :func:`granmix.dsmc.simulate` (collisions, burn_in, samples in
-        collisions per particle; burn_in default ``DEFAULT_BURN_IN`` = 20).
+        collisions per particle; burn_in default ``DEFAULT_BURN_IN`` = 50).
     step : collisions per particle between two records (default 1).
     kicks : white noise: Poisson kicks per particle per collision of a
         particle (rate kicks x nu_E, nu_E the Enskog collision frequency at
