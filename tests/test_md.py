@@ -1,0 +1,134 @@
+"""EDMD engine: no overlaps, conservation laws, equation of state and
+contact values against closed forms, equipartition, DSMC in the dilute limit."""
+
+import math
+
+import numpy as np
+import pytest
+
+from granmix import FreeCooling, Mixture, WhiteNoise
+from granmix.correlation import bmcsl, carnahan_starling, henderson
+from granmix.md import Config, Replica, simulate
+from granmix.mixture import ParameterError
+
+
+def _replica(mix, heating=None, particles=400, collisions=10.0, step=0.5, seed=1, **kw):
+    cfg = Config(mixture=mix, heating=heating, particles=particles, collisions=collisions,
+                 burn_in=0.0, step=step, samples=1.0, seed=seed, replica=0, **kw)
+    return Replica(cfg)
+
+
+def _energy_momentum(rep):
+    m = rep.mass[rep.species][:, None]
+    v = rep.pv[:, 3:6]
+    return 0.5 * float(np.sum(m * v * v)), np.sum(m * v, axis=0)
+
+
+@pytest.mark.parametrize("dim,phi,heating,alpha", [
+    (3, 0.45, None, 1.0), (2, 0.65, None, 1.0), (3, 0.3, WhiteNoise(), 0.7),
+    (2, 0.4, FreeCooling(), 0.5)])
+def test_no_overlap_at_any_step(dim, phi, heating, alpha):
+    mix = Mixture.create([1.0, 2.0], [1.0, 0.6], [1.0, 1.0], alpha, dim=dim, packing=phi)
+    rep = _replica(mix, heating, particles=400 if dim == 3 else 300)
+    assert rep.min_gap() > 0  # the lattice start
+    while not rep.done:
+        rep.advance(1)
+        assert rep.min_gap() > -1e-9
+    assert int(rep.tally[0]) == round(rep.n_steps * 0.5 * 0.5 * rep.pv.shape[0])
+
+
+@pytest.mark.parametrize("dim,phi", [(3, 0.45), (2, 0.6)])
+def test_elastic_energy_and_momentum_are_conserved(dim, phi):
+    mix = Mixture.create([1.0, 3.0], [1.0, 0.8], [1.0, 1.0], 1.0, dim=dim, packing=phi)
+    rep = _replica(mix, particles=500, collisions=20.0, step=2.0)
+    e0, p0 = _energy_momentum(rep)
+    rep.advance(rep.n_steps)
+    e1, p1 = _energy_momentum(rep)
+    assert abs(e1 - e0) < 1e-11 * e0
+    assert np.all(np.abs(p1 - p0) < 1e-11 * math.sqrt(e0))
+    assert rep.tally[0] > 0
+
+
+def test_3d_equation_of_state_and_collision_rate_carnahan_starling():
+    phi = 0.3
+    mix = Mixture.create([1.0], [1.0], [1.0], 1.0, dim=3, packing=phi)
+    res = simulate(mix, None, particles=2000, collisions=100, burn_in=20, seed=3)
+    z_cs = (1 + phi + phi**2 - phi**3) / (1 - phi) ** 3
+    assert abs(res.compressibility - z_cs) < max(3 * res.compressibility_err, 0.005 * z_cs)
+    chi = float(carnahan_starling(phi))
+    # collision rate / Enskog rate with chi = 1 is the contact value
+    assert abs(res.chi_measured[0, 0] - chi) < max(3 * res.chi_measured_err[0, 0], 0.01 * chi)
+    # virial route: Z = 1 + 4 phi chi for elastic spheres in 3D
+    assert res.compressibility - 1 == pytest.approx(4 * phi * res.chi_measured[0, 0], rel=0.02)
+    assert res.contact_values[0, 0] == pytest.approx(chi, rel=0.05)
+    assert res.homogeneous and res.min_gap > -1e-9 and res.tc_collisions == 0
+
+
+def test_2d_equation_of_state_henderson():
+    phi = 0.5
+    mix = Mixture.create([1.0], [1.0], [1.0], 1.0, dim=2, packing=phi)
+    res = simulate(mix, None, particles=1500, collisions=100, burn_in=20, seed=4)
+    chi = float(henderson(phi))
+    z_h = 1 + 2 * phi * chi
+    assert abs(res.compressibility - z_h) < max(3 * res.compressibility_err, 0.01 * z_h)
+    assert abs(res.chi_measured[0, 0] - chi) < max(3 * res.chi_measured_err[0, 0], 0.015 * chi)
+
+
+def test_elastic_binary_equipartition_maxwellian_and_bmcsl_contact_values():
+    mix = Mixture.create([1.0, 3.0], [1.0, 0.6], [1.0, 1.0], 1.0, dim=3, packing=0.3)
+    res = simulate(mix, None, particles=2000, collisions=100, burn_in=20, seed=5)
+    assert abs(res.temperature_ratio - 1) < max(4 * res.temperature_ratio_err, 0.005)
+    assert np.all(np.abs(res.a2) < 4 * res.a2_err + 0.005)
+    assert np.max(np.abs(res.histograms - res.gaussian)) < 0.03  # peak 0.56
+    chi = bmcsl(mix)
+    err = np.maximum(3 * res.chi_measured_err, 0.02 * chi)
+    assert np.all(np.abs(res.chi_measured - chi) < err), (res.chi_measured, chi)
+
+
+def test_white_noise_energy_input_is_m_xi0_squared():
+    # elastic particles under white noise: the mixture heats up at
+    # d(sum_i N_i T_i)/dt = sum_i N_i FT_i = sum_i N_i m_i xi0^2
+    mix = Mixture.create([1.0, 4.0], [1.0, 1.0], [1.0, 1.0], 1.0, dim=3, packing=0.1)
+    rep = _replica(mix, WhiteNoise(strength=0.5), particles=1000, collisions=20.0, step=1.0)
+    rep.advance(rep.n_steps)
+    slope = np.polyfit(rep.rec_t, rep.rec_T.mean(axis=1), 1)[0]
+    assert slope == pytest.approx(0.5 * (1.0 + 4.0) / 2, rel=0.05)
+    assert rep.tally[4] > 0  # kicks
+
+
+@pytest.mark.parametrize("heating", [WhiteNoise(), FreeCooling()])
+def test_dilute_inelastic_limit_agrees_with_dsmc_short(heating):
+    from granmix.dsmc import simulate as dsmc
+    mix = Mixture.binary(2.0, 1.0, 1.0, 0.7, dim=3, packing=0.005)
+    md = simulate(mix, heating, particles=500, collisions=100, burn_in=20, seed=6)
+    ref = dsmc(mix, heating, particles=5000, collisions=100, seed=6)
+    err = math.hypot(md.temperature_ratio_err, ref.temperature_ratio_err)
+    assert abs(md.temperature_ratio - ref.temperature_ratio) < 4 * err
+    if isinstance(heating, FreeCooling):
+        err = math.hypot(md.cooling_rate_err, ref.cooling_rate_err)
+        assert abs(md.cooling_rate - ref.cooling_rate) < 4 * err
+    assert md.homogeneous
+
+
+def test_tc_rule_keeps_a_dense_very_inelastic_run_going():
+    mix = Mixture.create([1.0], [1.0], [1.0], 0.05, dim=2, packing=0.6)
+    rep = _replica(mix, FreeCooling(), particles=300, collisions=30.0, step=1.0, tc=1e-3)
+    rep.advance(rep.n_steps)
+    assert rep.done and rep.tally[5] > 0
+    assert rep.min_gap() > -1e-9
+
+
+@pytest.mark.parametrize("kwargs,name", [
+    (dict(packing=0.6), "packing"), (dict(packing=0.2, dim=4), "dim")])
+def test_bad_input_names_the_parameter(kwargs, name):
+    dim = kwargs.pop("dim", 3)
+    mix = Mixture.create([1.0], [1.0], [1.0], 1.0, dim=dim, **kwargs)
+    with pytest.raises(ParameterError, match=f"^{name}:"):
+        simulate(mix, None, particles=100)
+
+
+def test_heating_not_supported_is_refused():
+    from granmix.heating import ElasticBath
+    mix = Mixture.binary(2.0, restitution=0.9, packing=0.1)
+    with pytest.raises(ParameterError, match="^heating:"):
+        simulate(mix, ElasticBath(), particles=400)
