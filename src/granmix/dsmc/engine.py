@@ -356,14 +356,16 @@ class Replica:
         try:
             with np.load(io.BytesIO(data), allow_pickle=False) as npz:
                 header = json.loads(str(npz["header"][()]))
+                if not isinstance(header, dict) or header.get("format") != self.FORMAT:
+                    raise ParameterError(
+                        f"checkpoint: {where} is not a granmix {self.ENGINE} checkpoint")
                 arrays = {name: npz[name] for name in self.STATE}
+        except ParameterError:
+            raise
         except Exception as exc:  # noqa: BLE001 - any read failure means a bad file
             raise ParameterError(
                 f"checkpoint: {where} is corrupt or truncated ({type(exc).__name__}: {exc}); "
                 "left untouched") from None
-        if not isinstance(header, dict) or header.get("format") != self.FORMAT:
-            raise ParameterError(
-                f"checkpoint: {where} is not a granmix {self.ENGINE} checkpoint")
         if header.get("version") != self.FORMAT_VERSION:
             raise ParameterError(
                 f"checkpoint: {where} has format version {header.get('version')!r}, "

@@ -39,6 +39,9 @@ GR_BINS = 20
 MAX_PACKING = {2: 0.70, 3: 0.50}
 #: collisions per particle between two g(r) samples (and overlap checks)
 GR_EVERY = 5.0
+#: cells are at least the largest diameter wide and hold at least this many
+#: particles on average (fewer cell crossings in dilute systems; docs/md.md)
+CELL_OCCUPANCY = 0.5
 
 
 def heating_mode(heating) -> int:
@@ -227,7 +230,8 @@ class Replica:
         box = self.volume ** (1.0 / d)
         self.box = box
         smax = float(self.diameter.max())
-        nc = int(box // (smax * (1.0 + 1e-9)))
+        width = max(smax * (1.0 + 1e-9), (CELL_OCCUPANCY * self.volume / n) ** (1.0 / d))
+        nc = int(box // width)
         if nc < 3:
             raise ParameterError(
                 f"particles: {cfg.particles} particles make a box of {box:.4g} < 3 largest "
