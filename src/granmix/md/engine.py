@@ -187,7 +187,7 @@ class Replica:
     FORMAT, FORMAT_VERSION, ENGINE = FORMAT, FORMAT_VERSION, "EDMD"
     #: names of the dynamic arrays saved in a checkpoint
     STATE = ("pv", "species", "cnt", "ev_p", "ev_cnt", "cand_t", "cand_p", "cand_cnt",
-             "kick_t", "tlast", "cell", "head", "nxt", "prv", "hk", "hi", "hpos", "rng",
+             "kick_t", "tlast", "cell", "cc", "head", "nxt", "prv", "hk", "hi", "hpos", "rng",
              "clock", "counts", "tally", "hist", "vir", "rec_t", "rec_T", "rec_q", "rec_vir",
              "rec_T0", "rec_flow", "rec_dens", "rec_c", "ghist", "gap", "counts_burn",
              "progress", "wall")
@@ -334,6 +334,7 @@ class Replica:
             self.kick_t = np.full(n, np.inf)
         self.tlast = np.full(n, -np.inf)
         self.cell = np.zeros(n, dtype=np.int64)
+        self.cc = np.zeros((n, 3), dtype=np.int64)  # cell coordinates
         self.head = np.zeros(self.ncells, dtype=np.int64)
         self.nxt = np.zeros(n, dtype=np.int64)
         self.prv = np.zeros(n, dtype=np.int64)
@@ -342,7 +343,8 @@ class Replica:
         self.hpos = np.zeros(n, dtype=np.int64)
         tmix = float(np.sum(counts * t0) / n)
         self.clock = np.array([0.0, tmix])
-        K.rebuild(self.pv, self.cell, self.head, self.nxt, self.prv, self.cnt, self.ev_p,
+        K.rebuild(self.pv, self.cell, self.cc, self.head, self.nxt, self.prv, self.cnt,
+                  self.ev_p,
                   self.ev_cnt, self.cand_t, self.cand_p, self.cand_cnt, self.kick_t, self.hk,
                   self.hi, self.hpos, self.clock, self.g, self.ig)
         self.counts = np.zeros((ns, ns), dtype=np.int64)
@@ -392,7 +394,7 @@ class Replica:
                     self.rec_flow, self.rec_dens, self.rec_c)]
             K.run_steps(self.pv, self.species, self.cnt, self.ev_p, self.ev_cnt, self.cand_t,
                         self.cand_p, self.cand_cnt, self.kick_t, self.tlast, self.cell,
-                        self.head, self.nxt, self.prv, self.hk, self.hi, self.hpos, self.rng,
+                        self.cc, self.head, self.nxt, self.prv, self.hk, self.hi, self.hpos, self.rng,
                         self.clock, self.counts, self.tally, self.hist, self.vir, self.mass,
                         self.alpha, self.g, self.ig, self.fpar, self.ipar, DK.ZIG_X, DK.ZIG_R,
                         k, k0, *rec)

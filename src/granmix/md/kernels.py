@@ -32,6 +32,10 @@ from numba import njit
 
 from granmix.dsmc.kernels import _next, _normal, _unit
 
+#: floating-point licences of the kernels: fused multiply-adds, reciprocals,
+#: no signed zeros (never "no infinities": INF marks "no event")
+FAST = {"contract", "arcp", "nsz"}
+
 KICK = -1
 CROSS = -2
 NONE = -9
@@ -59,7 +63,7 @@ N_TALLY = 8
 # ipar: 0 mode, 1 dim, 2 n_burn, 3 recenter every, 4 hist on, 5 coarse m
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _wrap(dx, L):
     h = 0.5 * L
     if dx > h:
@@ -69,7 +73,7 @@ def _wrap(dx, L):
     return dx
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _pair_dt(pv, i, j, t, L0, L1, L2):
     """Time from t to contact of i (at time t) and j; INF if none."""
     tj = pv[j, 6] - t
@@ -95,7 +99,7 @@ def _pair_dt(pv, i, j, t, L0, L1, L2):
 
 
 # ------------------------------------------------------------------ heap
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _sift_up(hk, hi, hpos, k):
     key = hk[k]
     it = hi[k]
@@ -112,7 +116,7 @@ def _sift_up(hk, hi, hpos, k):
     hpos[it] = k
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _sift_down(hk, hi, hpos, k):
     n = hk.shape[0]
     key = hk[k]
@@ -134,7 +138,7 @@ def _sift_down(hk, hi, hpos, k):
     hpos[it] = k
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _heap_set(hk, hi, hpos, i, key):
     k = hpos[i]
     old = hk[k]
@@ -145,7 +149,7 @@ def _heap_set(hk, hi, hpos, i, key):
         _sift_down(hk, hi, hpos, k)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST, error_model="numpy")
 def heapify(hk, hi, hpos, keys):
     n = keys.shape[0]
     for i in range(n):
@@ -157,14 +161,7 @@ def heapify(hk, hi, hpos, keys):
 
 
 # ------------------------------------------------------------- scanning
-@njit(cache=True, inline="always")
-def _cell_xyz(c, ig):
-    cz = c % ig[2]
-    r = c // ig[2]
-    return r // ig[1], r % ig[1], cz
-
-
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _scan_cell(pv, head, nxt, i, c2, t, L0, L1, L2, best, bp):
     j = head[c2]
     while j >= 0:
@@ -177,12 +174,12 @@ def _scan_cell(pv, head, nxt, i, c2, t, L0, L1, L2, best, bp):
     return best, bp
 
 
-@njit(cache=True)
-def _full_scan(pv, cell, head, nxt, i, t, g, ig):
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
+def _full_scan(pv, cc, head, nxt, i, t, g, ig):
     """Best (dt, partner) over the 3^d neighbour cells of i (i at time t)."""
     L0, L1, L2 = g[0], g[1], g[2]
     n0, n1, n2 = ig[0], ig[1], ig[2]
-    cx, cy, cz = _cell_xyz(cell[i], ig)
+    cx, cy, cz = cc[i, 0], cc[i, 1], cc[i, 2]
     best = INF
     bp = -1
     for ox in range(-1, 2):
@@ -208,35 +205,43 @@ def _full_scan(pv, cell, head, nxt, i, t, g, ig):
     return best, bp
 
 
-@njit(cache=True)
-def _layer_scan(pv, cell, head, nxt, i, t, g, ig, axis, up, best, bp):
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
+def _wrapc(c, n):
+    if c < 0:
+        return c + n
+    if c >= n:
+        return c - n
+    return c
+
+
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
+def _layer_scan(pv, cc, head, nxt, i, t, g, ig, axis, up, best, bp):
     """Scan the layer of cells that became neighbours after a crossing."""
     L0, L1, L2 = g[0], g[1], g[2]
-    cx, cy, cz = _cell_xyz(cell[i], ig)
+    cx, cy, cz = cc[i, 0], cc[i, 1], cc[i, 2]
     s = 1 if up else -1
     x0, x1 = (s, s) if axis == 0 else (-1, 1)
     y0, y1 = (s, s) if axis == 1 else (-1, 1)
     z0, z1 = (s, s) if axis == 2 else (ig[3], ig[4])
     for ox in range(x0, x1 + 1):
-        x2 = (cx + ox) % ig[0]
+        x2 = _wrapc(cx + ox, ig[0])
         for oy in range(y0, y1 + 1):
-            y2 = (cy + oy) % ig[1]
+            y2 = _wrapc(cy + oy, ig[1])
             base = (x2 * ig[1] + y2) * ig[2]
             for oz in range(z0, z1 + 1):
-                z2 = (cz + oz) % ig[2]
+                z2 = _wrapc(cz + oz, ig[2])
                 best, bp = _scan_cell(pv, head, nxt, i, base + z2, t, L0, L1, L2, best, bp)
     return best, bp
 
 
-@njit(cache=True, inline="always")
-def _cross_dt(pv, i, cell, g, ig):
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
+def _cross_dt(pv, i, cc, g):
     """Time to leave the cell and the event code."""
-    cx, cy, cz = _cell_xyz(cell[i], ig)
     best = INF
     code = NONE
     for k in range(3):
         v = pv[i, 3 + k]
-        ck = cx if k == 0 else (cy if k == 1 else cz)
+        ck = cc[i, k]
         if v > 0.0:
             dt = ((ck + 1) * g[3 + k] - pv[i, k]) / v
             if dt < best:
@@ -252,13 +257,13 @@ def _cross_dt(pv, i, cell, g, ig):
     return best, code
 
 
-@njit(cache=True, inline="always")
-def _finish(i, t, pv, cell, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, hk, hi, hpos,
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
+def _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, hk, hi, hpos,
             dtc, pc):
     """Store the collision candidate and schedule i's earliest event."""
     cand_t[i] = t + dtc
     cand_p[i] = pc
-    dtx, code = _cross_dt(pv, i, cell, g, ig)
+    dtx, code = _cross_dt(pv, i, cc, g)
     tev = t + dtx
     p = code
     if t + dtc <= tev:
@@ -273,7 +278,7 @@ def _finish(i, t, pv, cell, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, hk
     _heap_set(hk, hi, hpos, i, tev)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _advance(pv, i, t):
     dt = t - pv[i, 6]
     pv[i, 0] += pv[i, 3] * dt
@@ -282,9 +287,8 @@ def _advance(pv, i, t):
     pv[i, 6] = t
 
 
-@njit(cache=True)
-def _cell_of(pv, i, g, ig):
-    c = np.empty(3, dtype=np.int64)
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
+def _cell_of(pv, i, g, ig, c):
     for k in range(3):
         x = pv[i, k]
         ck = int(math.floor(x / g[3 + k]))
@@ -296,8 +300,8 @@ def _cell_of(pv, i, g, ig):
     return (c[0] * ig[1] + c[1]) * ig[2] + c[2]
 
 
-@njit(cache=True)
-def rebuild(pv, cell, head, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt, kick_t,
+@njit(cache=True, fastmath=FAST, error_model="numpy")
+def rebuild(pv, cell, cc, head, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt, kick_t,
             hk, hi, hpos, clock, g, ig):
     """Bring every particle to the clock's time, wrap positions into the box,
     rebuild the cell lists and schedule every particle afresh."""
@@ -315,7 +319,7 @@ def rebuild(pv, cell, head, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cn
             elif x < 0.0:
                 x += L
             pv[i, k] = x
-        c = _cell_of(pv, i, g, ig)
+        c = _cell_of(pv, i, g, ig, cc[i])
         cell[i] = c
         prv[i] = -1
         nxt[i] = head[c]
@@ -325,14 +329,14 @@ def rebuild(pv, cell, head, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cn
     keys = np.full(n, INF)
     heapify(hk, hi, hpos, keys)
     for i in range(n):
-        dtc, pc = _full_scan(pv, cell, head, nxt, i, t, g, ig)
+        dtc, pc = _full_scan(pv, cc, head, nxt, i, t, g, ig)
         if pc >= 0:
             cand_cnt[i] = cnt[pc]
-        _finish(i, t, pv, cell, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, hk, hi,
+        _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, hk, hi,
                 hpos, dtc, pc)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _move_cell(cell, head, nxt, prv, i, c2):
     c = cell[i]
     a = prv[i]
@@ -353,7 +357,7 @@ def _move_cell(cell, head, nxt, prv, i, c2):
 
 
 # ------------------------------------------------------------- sampling
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST, error_model="numpy")
 def _snapshot(pv, species, mass, ns, dim, out_T, out_q, ucom):
     """Species temperatures and q = <w^4>/<w^2>^2 about the centre-of-mass velocity."""
     n = pv.shape[0]
@@ -385,7 +389,7 @@ def _snapshot(pv, species, mass, ns, dim, out_T, out_q, ucom):
         out_q[s] = (s4[s] / cnt[s]) / (m2 * m2)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST, error_model="numpy")
 def _coarse(pv, t, g, dim, m, mass, species, temp_mix):
     """Homogeneity indices on an m^d coarse grid at time t: the kinetic energy
     of the coarse-grained flow over its equipartition value (1 when
@@ -434,9 +438,9 @@ def _coarse(pv, t, g, dim, m, mass, species, temp_mix):
 
 
 # ------------------------------------------------------------- main loop
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST, error_model="numpy")
 def run_steps(pv, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt, kick_t, tlast,
-              cell, head, nxt, prv, hk, hi, hpos, rng, clock, counts, tally, hist, vir,
+              cell, cc, head, nxt, prv, hk, hi, hpos, rng, clock, counts, tally, hist, vir,
               mass, alpha, g, ig, fpar, ipar, zx, zr, n_steps, k0,
               rec_t, rec_T, rec_q, rec_vir, rec_T0, rec_flow, rec_dens, rec_c):
     """Run ``n_steps`` steps of ``fpar[0]`` collisions per particle each.
@@ -479,10 +483,10 @@ def run_steps(pv, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt, kick_t, 
                 if cnt[p] != ev_cnt[i]:
                     tally[T_INVALID] += 1
                     _advance(pv, i, t)
-                    dtc, pc = _full_scan(pv, cell, head, nxt, i, t, g, ig)
+                    dtc, pc = _full_scan(pv, cc, head, nxt, i, t, g, ig)
                     if pc >= 0:
                         cand_cnt[i] = cnt[pc]
-                    _finish(i, t, pv, cell, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t,
+                    _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t,
                             hk, hi, hpos, dtc, pc)
                     continue
                 j = p
@@ -527,15 +531,15 @@ def run_steps(pv, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt, kick_t, 
                     tally[T_COLL] += 1
                 else:
                     tally[T_RECEDE] += 1
-                dtc, pc = _full_scan(pv, cell, head, nxt, i, t, g, ig)
+                dtc, pc = _full_scan(pv, cc, head, nxt, i, t, g, ig)
                 if pc >= 0:
                     cand_cnt[i] = cnt[pc]
-                _finish(i, t, pv, cell, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t,
+                _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t,
                         hk, hi, hpos, dtc, pc)
-                dtc, pc = _full_scan(pv, cell, head, nxt, j, t, g, ig)
+                dtc, pc = _full_scan(pv, cc, head, nxt, j, t, g, ig)
                 if pc >= 0:
                     cand_cnt[j] = cnt[pc]
-                _finish(j, t, pv, cell, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t,
+                _finish(j, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t,
                         hk, hi, hpos, dtc, pc)
             elif p == KICK:
                 tally[T_KICKS] += 1
@@ -546,10 +550,10 @@ def run_steps(pv, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt, kick_t, 
                 r, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
                 kick_t[i] = t - math.log(1.0 - _unit(r)) / rate
                 cnt[i] += 1
-                dtc, pc = _full_scan(pv, cell, head, nxt, i, t, g, ig)
+                dtc, pc = _full_scan(pv, cc, head, nxt, i, t, g, ig)
                 if pc >= 0:
                     cand_cnt[i] = cnt[pc]
-                _finish(i, t, pv, cell, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t,
+                _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t,
                         hk, hi, hpos, dtc, pc)
             else:
                 # cell crossing
@@ -558,8 +562,7 @@ def run_steps(pv, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt, kick_t, 
                 code = CROSS - p
                 axis = code // 2
                 up = (code % 2) == 1
-                cx, cy, cz = _cell_xyz(cell[i], ig)
-                c3 = cx if axis == 0 else (cy if axis == 1 else cz)
+                c3 = cc[i, axis]
                 if up:
                     c3 += 1
                     if c3 >= ig[axis]:
@@ -570,23 +573,19 @@ def run_steps(pv, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt, kick_t, 
                     if c3 < 0:
                         c3 = ig[axis] - 1
                         pv[i, axis] += g[axis]
-                if axis == 0:
-                    cx = c3
-                elif axis == 1:
-                    cy = c3
-                else:
-                    cz = c3
-                _move_cell(cell, head, nxt, prv, i, (cx * ig[1] + cy) * ig[2] + cz)
+                cc[i, axis] = c3
+                _move_cell(cell, head, nxt, prv, i, (cc[i, 0] * ig[1] + cc[i, 1]) * ig[2]
+                           + cc[i, 2])
                 pc = cand_p[i]
                 if pc >= 0 and cnt[pc] == cand_cnt[i] and cand_t[i] >= t:
                     dtc = cand_t[i] - t
-                    dtc, pc2 = _layer_scan(pv, cell, head, nxt, i, t, g, ig, axis, up, dtc, pc)
+                    dtc, pc2 = _layer_scan(pv, cc, head, nxt, i, t, g, ig, axis, up, dtc, pc)
                     pc = pc2
                 else:
-                    dtc, pc = _full_scan(pv, cell, head, nxt, i, t, g, ig)
+                    dtc, pc = _full_scan(pv, cc, head, nxt, i, t, g, ig)
                 if pc >= 0:
                     cand_cnt[i] = cnt[pc]
-                _finish(i, t, pv, cell, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t,
+                _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t,
                         hk, hi, hpos, dtc, pc)
             clock[0] = t
         # ---- end of step: record
@@ -637,13 +636,13 @@ def run_steps(pv, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt, kick_t, 
         if again:
             rng[0], rng[1], rng[2], rng[3] = s0, s1, s2, s3
             tally[T_REBUILD] += 1
-            rebuild(pv, cell, head, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt,
+            rebuild(pv, cell, cc, head, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt,
                     kick_t, hk, hi, hpos, clock, g, ig)
     rng[0], rng[1], rng[2], rng[3] = s0, s1, s2, s3
 
 
 # ------------------------------------------------------------ diagnostics
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST, error_model="numpy")
 def _positions(pv, t, g):
     n = pv.shape[0]
     pos = np.empty((n, 3))
@@ -654,7 +653,7 @@ def _positions(pv, t, g):
     return pos
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST, error_model="numpy")
 def _grid(pos, g, rc):
     """Cells of width >= rc (one cell along an axis shorter than 3 rc):
     returns (nc, order, start) of a counting sort of the particles by cell."""
@@ -685,7 +684,7 @@ def _grid(pos, g, rc):
     return nc, order, start, cid
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST, error_model="numpy")
 def _near_pairs(pv, species, t, g, rc, ns, width, nbins, hist):
     """Smallest (r_ij - sigma_ij)/sigma_ij over the pairs closer than rc, and
     (if nbins > 0) the histogram of r/sigma_ij - 1 in [0, width) per species

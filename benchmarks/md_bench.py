@@ -1,0 +1,122 @@
+"""EDMD throughput benchmark: collisions per second of CPU time, one core.
+
+Configurations (those of the issue and of FSmallenburg/EDMD's paper):
+3D elastic one-species spheres at 10,976 and 108,000 particles, packing
+0.1, 0.3, 0.45; a binary mixture (diameter ratio 0.6, half and half) at 0.3
+and 0.45 (10,976 particles); the same binary mixture inelastic (alpha 0.9)
+under white noise, printed as a ratio to its elastic run; the cost per
+collision from 1e4 to 1e6 particles (packing 0.3); the bytes of state per
+particle.  Each run starts from the lattice, melts for a few collisions per
+particle (not timed), then times a fixed number of collisions in one kernel
+call (CPU time of this process, so that other load on the machine counts
+less; wall time printed beside it).
+
+A peer code is measured in the same run when GRANMIX_PEER_EDMD holds a
+command line with the placeholders {particles}, {packing}, {ratio}
+(diameter ratio, 1 for one species) and {collisions}; its last output line
+must end with its collisions per second.  Ratios granmix/peer are printed.
+
+    python benchmarks/md_bench.py [--quick] [--scaling 1e4 1e5 1e6]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shlex
+import subprocess
+import time
+
+import numpy as np
+
+from granmix import Mixture, WhiteNoise
+from granmix.md.engine import Config, Replica
+
+MELT = 5.0  # collisions per particle before timing
+
+
+def build(particles, packing, ratio=1.0, alpha=1.0, heating=None, seed=1, collisions=10.0):
+    if ratio == 1.0:
+        mix = Mixture.create([1.0], [1.0], [1.0], alpha, dim=3, packing=packing)
+    else:
+        mix = Mixture.create([1.0, ratio ** 3], [1.0, ratio], [1.0, 1.0], alpha, dim=3,
+                             packing=packing)
+    cfg = Config(mixture=mix, heating=heating, particles=particles, collisions=collisions,
+                 burn_in=MELT, step=collisions, samples=collisions, seed=seed, replica=0)
+    rep = Replica(cfg)
+    rep.advance(rep.n_burn)  # melt the lattice
+    return rep
+
+
+def timed(rep):
+    """(collisions per CPU second, per wall second, events per collision)."""
+    c0, e0 = int(rep.tally[0]), int(rep.tally[1])
+    w0, p0 = time.perf_counter(), time.process_time()
+    rep.advance(1)
+    wall, cpu = time.perf_counter() - w0, time.process_time() - p0
+    dc, de = int(rep.tally[0]) - c0, int(rep.tally[1]) - e0
+    return dc / cpu, dc / wall, de / dc
+
+
+def state_bytes(rep):
+    return sum(np.asarray(getattr(rep, k)).nbytes for k in rep.STATE
+               if not k.startswith("rec_")) / rep.pv.shape[0]
+
+
+def peer(particles, packing, ratio, collisions):
+    cmd = os.environ.get("GRANMIX_PEER_EDMD")
+    if not cmd:
+        return None
+    line = cmd.format(particles=particles, packing=packing, ratio=ratio,
+                      collisions=int(collisions))
+    out = subprocess.run(shlex.split(line), capture_output=True, text=True, check=True)
+    return float(out.stdout.strip().splitlines()[-1].split()[-1])
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer collisions (smoke run)")
+    ap.add_argument("--scaling", nargs="*", type=float, default=[1e4, 1e5, 1e6])
+    args = ap.parse_args(argv)
+    per = 4.0 if args.quick else 20.0
+    build(500, 0.3, collisions=2.0)  # compile
+    print(f"{'configuration':<38} {'M coll/s cpu':>12} {'(wall)':>8} {'events/coll':>11} "
+          f"{'B/particle':>10} {'peer M/s':>9} {'ratio':>6}")
+    points = [(10976, 0.1, 1.0), (10976, 0.3, 1.0), (10976, 0.45, 1.0),
+              (108000, 0.1, 1.0), (108000, 0.3, 1.0), (108000, 0.45, 1.0),
+              (10976, 0.3, 0.6), (10976, 0.45, 0.6)]
+    elastic_binary = {}
+    for n, phi, ratio in points:
+        coll = per if n < 50000 else per / 4
+        rep = build(n, phi, ratio, collisions=coll)
+        cps, wps, epc = timed(rep)
+        if ratio != 1.0:
+            elastic_binary[phi] = cps
+        p = peer(n, phi, ratio, coll * n / 2)
+        name = f"{n} one species phi={phi}" if ratio == 1 else f"{n} binary 0.6 phi={phi}"
+        print(f"{name:<38} {cps / 1e6:>12.3f} {wps / 1e6:>8.3f} {epc:>11.2f} "
+              f"{state_bytes(rep):>10.0f} "
+              f"{'-' if p is None else f'{p / 1e6:.3f}':>9} "
+              f"{'-' if p is None else f'{cps / p:.2f}':>6}")
+    for phi in (0.3,):
+        rep = build(10976, phi, 0.6, alpha=0.9, heating=WhiteNoise(), collisions=per)
+        cps, wps, epc = timed(rep)
+        print(f"{f'10976 binary 0.6 phi={phi} a=0.9 white':<38} {cps / 1e6:>12.3f} "
+              f"{wps / 1e6:>8.3f} {epc:>11.2f} {state_bytes(rep):>10.0f}   "
+              f"vs elastic binary: {cps / elastic_binary[phi]:.2f}")
+    if args.scaling:
+        print("\ncost per collision, one species, phi = 0.3")
+        base = None
+        for n in args.scaling:
+            n = int(n)
+            coll = max(1.0, min(per, 4e6 / n))
+            rep = build(n, 0.3, collisions=coll)
+            cps, wps, epc = timed(rep)
+            ns = 1e9 / cps
+            base = base or ns
+            print(f"  N = {n:>8}: {ns:8.0f} ns per collision (x{ns / base:.2f}), "
+                  f"{state_bytes(rep):.0f} B/particle")
+
+
+if __name__ == "__main__":
+    main()
