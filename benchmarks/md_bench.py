@@ -14,7 +14,8 @@ less; wall time printed beside it).
 A peer code is measured in the same run when GRANMIX_PEER_EDMD holds a
 command line with the placeholders {particles}, {packing}, {ratio}
 (diameter ratio, 1 for one species) and {collisions}; its last output line
-must end with its collisions per second.  Ratios granmix/peer are printed.
+must end with its collisions per second of wall time.  Ratios granmix/peer
+are printed, of wall-time rates measured back to back in this run.
 
     python benchmarks/md_bench.py [--quick] [--scaling 1e4 1e5 1e6]
 """
@@ -96,8 +97,8 @@ def main(argv=None):
         name = f"{n} one species phi={phi}" if ratio == 1 else f"{n} binary 0.6 phi={phi}"
         print(f"{name:<38} {cps / 1e6:>12.3f} {wps / 1e6:>8.3f} {epc:>11.2f} "
               f"{state_bytes(rep):>10.0f} "
-              f"{'-' if p is None else f'{p / 1e6:.3f}':>9} "
-              f"{'-' if p is None else f'{cps / p:.2f}':>6}")
+              f"{'-' if p is None or p != p else f'{p / 1e6:.3f}':>9} "
+              f"{'-' if p is None or p != p else f'{wps / p:.2f}':>6}")
     for phi in (0.3,):
         rep = build(10976, phi, 0.6, alpha=0.9, heating=WhiteNoise(), collisions=per)
         cps, wps, epc = timed(rep)
