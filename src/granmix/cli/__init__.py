@@ -22,6 +22,7 @@ COMMANDS = {
     "plot": "granmix.cli.plot:plot",
     "dsmc": "granmix.cli.dsmc:dsmc",
     "explore": "granmix.cli.explore:explore",
+    "md": "granmix.cli.md:md",
 }
 
 
