@@ -31,8 +31,9 @@ __all__ = ["assemble", "write_netcdf", "write_csv", "open_results", "CONVENTIONS
 CONVENTIONS = "CF-1.10"
 #: ``units`` of the quantities in the spec's own units (k_B = 1), which CF's
 #: dimensionless "1" stands for; the ``comment`` says what they are relative to
-_SPEC_UNITS = ("in the spec's units: masses, diameters and number densities as given "
-               "(m1 = sigma1 = n1 = 1 unless set), k_B = 1")
+_SPEC_UNITS = ("in the spec's units: those in which its masses, diameters, densities, "
+               "noise strength and temperatures are given (m1 = sigma1 = 1 unless set), "
+               "k_B = 1")
 _AXIS_NAMES = {
     "dim": "space dimension d",
     "mass_ratio": "mass ratio m2/m1",
@@ -48,8 +49,9 @@ _AXIS_NAMES = {
     "bath": "bath species number",
     "tracer": "tracer species number",
 }
-#: axes whose values are in the spec's units rather than pure numbers
-_DIMENSIONAL_AXES = ("mass", "diameter", "density", "noise", "temperature")
+#: axes whose values are in the spec's units rather than pure numbers (besides the
+#: per-species mass2, diameter3, density1, ...)
+_DIMENSIONAL_AXES = ("noise", "temperature")
 
 
 def _axis_attrs(axis) -> dict:
