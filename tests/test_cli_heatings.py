@@ -95,6 +95,23 @@ def test_dsmc_text_output_and_velocity_plot(capsys, tmp_path):
     assert f"wrote {png}" in err
 
 
+def test_dsmc_free_cooling_rate_against_the_theory(capsys):
+    code, out, err = run(["dsmc", "--mass", "1", "2", "--alpha", "0.9", "--heating",
+                          "free-cooling", "--particles", "3000", "--collisions", "40",
+                          "--burn-in", "5", "-q", "--json", "--no-series"], capsys)
+    assert code == 0, err
+    d = json.loads(out)
+    from granmix import FreeCooling, Mixture
+    from granmix.theory import steady_state
+    ref = steady_state(Mixture.binary(2.0, restitution=0.9), FreeCooling())
+    th = d["theory"]
+    assert th["cooling_rate"] == pytest.approx(float(ref.cooling_rate), rel=1e-12)
+    z = (d["cooling_rate"] - th["cooling_rate"]) / d["cooling_rate_err"]
+    assert th["z_cooling_rate"] == pytest.approx(z, rel=1e-12)
+    # the Gaussian zeta misses the Sonine factor (1 + 3 a2/16): a few 1e-3, docs/dsmc.md
+    assert abs(d["cooling_rate"] / th["cooling_rate"] - 1) < 0.01
+
+
 def test_dsmc_elastic_bath_against_the_theory(capsys):
     code, out, err = run(["dsmc", "--mass", "1", "2", "--alpha", "11=0.8", "--heating",
                           "elastic-bath", "--particles", "2000", "--collisions", "10",

@@ -16,8 +16,11 @@ class TheoryComparison:
     Attributes
     ----------
     temperature_ratio, temperatures : the theory's T1/T2 and T_i [energy].
-    z_ratio, z_temperatures : (DSMC - theory) / DSMC standard error; NaN where the
-        error is zero (a species held at the bath temperature) or the theory failed.
+    cooling_rate : the theory's mean cooling rate zeta [1/time] (free cooling: the
+        common zeta of the homogeneous cooling state at the mixture temperature).
+    z_ratio, z_temperatures, z_cooling_rate : (DSMC - theory) / DSMC standard error;
+        NaN where DSMC has no error bar (a cooling rate outside free cooling) or
+        the theory failed.
     success, message : whether the theory found its steady state, and why not.
     """
 
@@ -25,6 +28,8 @@ class TheoryComparison:
     temperatures: np.ndarray
     z_ratio: float
     z_temperatures: np.ndarray
+    cooling_rate: float
+    z_cooling_rate: float
     success: bool
     message: str
 
@@ -34,6 +39,8 @@ class TheoryComparison:
                 "temperatures": [float(t) for t in self.temperatures],
                 "z_temperature_ratio": float(self.z_ratio),
                 "z_temperatures": [float(z) for z in self.z_temperatures],
+                "cooling_rate": float(self.cooling_rate),
+                "z_cooling_rate": float(self.z_cooling_rate),
                 "success": bool(self.success), "message": self.message}
 
 
@@ -63,4 +70,7 @@ def compare_with_theory(mixture, heating, result) -> TheoryComparison:
         z_ratio=float(nan_if_failed(_z(result.temperature_ratio, ratio,
                                        result.temperature_ratio_err))),
         z_temperatures=nan_if_failed(_z(result.temperatures, temps, result.temperatures_err)),
+        cooling_rate=float(theory.cooling_rate),
+        z_cooling_rate=float(nan_if_failed(_z(result.cooling_rate, theory.cooling_rate,
+                                              result.cooling_rate_err))),
         success=ok, message=str(theory.message))
