@@ -28,9 +28,7 @@ import time
 import urllib.request
 from pathlib import Path
 
-import numpy as np
-
-from granmix.explore.curve import DEFAULT_POINTS, _batch, _range, axis_value, compute_curve
+from granmix.explore.curve import along_axis, compute_curve
 from granmix.explore.server import create_app, running
 from granmix.explore.state import build_point, parse_state
 from granmix.theory import steady_state
@@ -66,8 +64,7 @@ def main():
         for r in range(args.rounds + 1):
             alpha = 0.5 + 0.4 * (r % 7) / 7 + 0.001 * r
             point = build_point(parse_state(query(alpha)))
-            lo, hi, _ = _range(point, axis_value(point))
-            batch, _ = _batch(point, np.linspace(lo, hi, DEFAULT_POINTS))
+            _, batch, _, _ = along_axis(point)
             t0 = time.perf_counter()
             steady_state(batch, point.heating)
             t1 = time.perf_counter()

@@ -15,11 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from granmix.explore.state import AXES, _PAIR, FieldError, Point
+from granmix.explore.state import AXES, PAIR_AXIS, FieldError, Point
 from granmix.mixture import Mixture, close_packing, sphere_volume
 from granmix.theory import steady_state
 
-__all__ = ["Curve", "compute_curve", "DEFAULT_POINTS", "axis_value", "axis_label"]
+__all__ = ["Curve", "compute_curve", "along_axis", "DEFAULT_POINTS", "axis_value", "axis_label"]
 
 #: points of a curve
 DEFAULT_POINTS = 201
@@ -42,7 +42,7 @@ class Curve:
     curve_failures : points of the curve without a steady state.
     log_x : whether the axis is logarithmic.
     xlabel, ylabel : axis labels.
-    solve_seconds : wall time of the two theory calls [s].
+    solve_seconds : wall time of the theory: the batch built and both solves [s].
     """
 
     x: list
@@ -65,7 +65,7 @@ class Curve:
 
 
 def axis_label(axis: str) -> str:
-    match = _PAIR.match(axis)
+    match = PAIR_AXIS.match(axis)
     return f"restitution alpha_{match.group(1)}{match.group(2)}" if match else AXES[axis]
 
 
@@ -73,7 +73,7 @@ def axis_value(point: Point) -> float:
     """The current point's value of the plotted parameter."""
     mix = point.mixture
     axis = point.axis
-    match = _PAIR.match(axis)
+    match = PAIR_AXIS.match(axis)
     if match:
         return float(mix.restitution[int(match.group(1)) - 1, int(match.group(2)) - 1])
     if axis == "alpha":
@@ -90,7 +90,7 @@ def axis_value(point: Point) -> float:
 def _domain(point: Point):
     """(lowest, highest, open at the low end, open at the high end, log) of the axis."""
     axis = point.axis
-    if axis == "alpha" or _PAIR.match(axis):
+    if axis == "alpha" or PAIR_AXIS.match(axis):
         return 0.0, 1.0, False, False, False
     if axis in ("mass-ratio", "size-ratio"):
         return 0.0, np.inf, True, True, True
@@ -136,7 +136,7 @@ def _batch(point: Point, x: np.ndarray) -> tuple[Mixture, np.ndarray]:
     alpha = np.broadcast_to(mix.restitution, (p, n, n)).copy()
     packing = float(mix.packing) if point.state.packing else None
     axis = point.axis
-    match = _PAIR.match(axis)
+    match = PAIR_AXIS.match(axis)
     if match:
         i, j = int(match.group(1)) - 1, int(match.group(2)) - 1
         alpha[:, i, j] = alpha[:, j, i] = x
@@ -188,14 +188,25 @@ def _quantities(point: Point, temperatures, mixture_temperature, ratio):
     return [f"T{i + 1}/T{j + 1}"], values[None]
 
 
+def along_axis(point: Point, points: int = DEFAULT_POINTS):
+    """The curve's abscissae and batch mixture: ``(x, mixture, valid, log)``.
+
+    ``valid`` marks the points that the mixture describes (the others, past
+    close packing, hold the current point's values); ``log`` whether the
+    axis is logarithmic.
+    """
+    lo, hi, log = _range(point, axis_value(point))
+    x = np.geomspace(lo, hi, points) if log else np.linspace(lo, hi, points)
+    batch, valid = _batch(point, x)
+    return x, batch, valid, log
+
+
 def compute_curve(point: Point, points: int = DEFAULT_POINTS) -> Curve:
     """The theory along the point's axis (``points`` values) and at the point itself."""
     x0 = axis_value(point)
-    lo, hi, log = _range(point, x0)
-    x = np.geomspace(lo, hi, points) if log else np.linspace(lo, hi, points)
     start = time.perf_counter()
     here = steady_state(point.mixture, point.heating, **point.solver_options)
-    batch, valid = _batch(point, x)
+    x, batch, valid, log = along_axis(point, points)
     along = steady_state(batch, point.heating, **point.solver_options)
     elapsed = time.perf_counter() - start
     names, y = _quantities(point, along.temperatures, along.mixture_temperature,

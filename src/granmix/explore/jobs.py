@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from granmix.dsmc.engine import DSMC_HEATINGS
-from granmix.explore.state import FieldError, Point, _integer, _number
+from granmix.explore.state import FieldError, Point, parse_integer, parse_number
 from granmix.figures.points import DSMCSettings, PointCache, point_key, run_point
 from granmix.theory import steady_state
 
@@ -66,9 +66,9 @@ def dsmc_request(point: Point, query, limits: Limits):
     if heating.name not in DSMC_HEATINGS:
         raise FieldError("heating", f"heating: DSMC supports {', '.join(DSMC_HEATINGS)}, "
                          f"not {heating.name}")
-    particles = _integer("particles", str(query.get("particles", "20000")).strip())
-    collisions = _number("collisions", str(query.get("collisions", "50")).strip())
-    seed = _integer("seed", str(query.get("seed", "1")).strip())
+    particles = parse_integer("particles", str(query.get("particles", "20000")).strip())
+    collisions = parse_number("collisions", str(query.get("collisions", "50")).strip())
+    seed = parse_integer("seed", str(query.get("seed", "1")).strip())
     if not limits.min_particles <= particles <= limits.max_particles:
         raise FieldError("particles", f"particles: between {limits.min_particles} and "
                          f"{limits.max_particles} on this server, got {particles}")

@@ -25,8 +25,9 @@ from granmix.cli.options import (CHI_CHOICES, HEATING_CHOICES, heating_from_opti
                                  mixture_from_options, parse_floats)
 from granmix.mixture import Mixture, ParameterError
 
-__all__ = ["State", "FieldError", "AXES", "QUANTITIES", "FIELDS", "closures", "parse_state",
-           "build_point", "to_query", "field_of"]
+__all__ = ["State", "Point", "FieldError", "AXES", "PAIR_AXIS", "QUANTITIES", "FIELDS",
+           "closures", "parse_state", "build_point", "to_query", "field_of", "parse_integer",
+           "parse_number"]
 
 #: plotted axes: name -> label (``alphaIJ`` axes are added for the pairs of the mixture)
 AXES = {
@@ -42,7 +43,7 @@ QUANTITIES = ("ratio", "each")
 FIELDS = ("dim", "species", "mass", "diameter", "density", "alpha", "chi", "packing", "heating",
           "noise", "temperature", "bath", "tracer", "closure", "x", "xmin", "xmax", "y",
           "ratio", "particles", "collisions", "seed", "dsmc")
-_PAIR = re.compile(r"^alpha([1-9])([1-9])$")
+PAIR_AXIS = re.compile(r"^alpha([1-9])([1-9])$")
 
 
 def closures() -> tuple[str, ...]:
@@ -68,7 +69,7 @@ def field_of(exc: Exception) -> str:
         return exc.field
     head = str(exc).split(":", 1)[0].strip()
     name = re.split(r"[ ,]", head, maxsplit=1)[0]
-    aliases = {"power": "heating", "method": "closure", "table": "x"}
+    aliases = {"power": "heating", "method": "closure"}
     name = aliases.get(name, name)
     return name if name in FIELDS else "species"
 
@@ -115,7 +116,7 @@ def parse_state(query: Mapping) -> State:
     pairs = {}
     for key, raw in query.items():
         text = str(raw).strip()
-        match = _PAIR.match(key)
+        match = PAIR_AXIS.match(key)
         if match:
             pairs[match.group(1) + match.group(2)] = text
         elif key in _SIMPLE:
@@ -147,14 +148,16 @@ def to_query(state: State) -> dict:
     return out
 
 
-def _integer(name: str, text: str) -> int:
+def parse_integer(name: str, text: str) -> int:
+    """An integer control's value; FieldError naming it otherwise."""
     try:
         return int(text)
     except ValueError:
         raise FieldError(name, f"{name}: {text!r} is not an integer") from None
 
 
-def _number(name: str, text: str) -> float:
+def parse_number(name: str, text: str) -> float:
+    """A finite number (the command line's parser); ParameterError naming it otherwise."""
     return parse_floats(name, [text])[0]
 
 
@@ -183,7 +186,7 @@ class Point:
 
 def build_point(state: State) -> Point:
     """Parse and validate every value of ``state``; raise :class:`FieldError` on the first bad one."""
-    dim = _integer("dim", state.dim or "3")
+    dim = parse_integer("dim", state.dim or "3")
     if state.heating not in HEATING_CHOICES:
         raise FieldError("heating", f"heating: unknown mechanism {state.heating!r}; choose one "
                          f"of {', '.join(HEATING_CHOICES)}")
@@ -193,7 +196,7 @@ def build_point(state: State) -> Point:
     if state.closure not in closures():
         raise FieldError("closure", f"closure: unknown closure {state.closure!r}; choose one of "
                          f"{', '.join(closures())}")
-    packing = _number("packing", state.packing) if state.packing else None
+    packing = parse_number("packing", state.packing) if state.packing else None
     if state.alpha_pairs:
         alpha = tuple(f"{k}={v}" for k, v in state.alpha_pairs.items())
     else:
@@ -203,16 +206,16 @@ def build_point(state: State) -> Point:
                                        _tokens(state.density), alpha, state.chi, packing)
         n = mixture.n_species
         heating = heating_from_options(
-            state.heating, _number("noise", state.noise or "1"),
-            _number("temperature", state.temperature or "1"),
-            _integer("bath", state.bath or "2"), _integer("tracer", state.tracer or "1"), n)
+            state.heating, parse_number("noise", state.noise or "1"),
+            parse_number("temperature", state.temperature or "1"),
+            parse_integer("bath", state.bath or "2"), parse_integer("tracer", state.tracer or "1"), n)
         granmix.theory.steady.check_heating(mixture, heating)
     except FieldError:
         raise
     except ParameterError as exc:
         raise FieldError(field_of(exc), str(exc)) from None
     axis = state.x or (("alpha12" if n >= 2 else "alpha11") if state.alpha_pairs else "alpha")
-    match = _PAIR.match(axis)
+    match = PAIR_AXIS.match(axis)
     if match:
         i, j = int(match.group(1)), int(match.group(2))
         if not (i <= n and j <= n):
@@ -236,8 +239,8 @@ def build_point(state: State) -> Point:
         pair = (int(text[0]) - 1, int(text[1]) - 1)
         if not (0 <= pair[0] < n and 0 <= pair[1] < n):
             raise FieldError("ratio", f"ratio: {text!r} names a species outside 1..{n}")
-    xmin = _number("xmin", state.xmin) if state.xmin else None
-    xmax = _number("xmax", state.xmax) if state.xmax else None
+    xmin = parse_number("xmin", state.xmin) if state.xmin else None
+    xmax = parse_number("xmax", state.xmax) if state.xmax else None
     if xmin is not None and xmax is not None and not xmin < xmax:
         raise FieldError("xmax", f"xmax: must be larger than xmin ({xmin:g}), got {xmax:g}")
     return Point(state=state, mixture=mixture, heating=heating, closure=state.closure,
