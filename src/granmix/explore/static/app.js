@@ -322,7 +322,14 @@ async function runDsmc() {
   q.set("seed", $("seed").value.trim());
   const reply = await fetch("/api/dsmc?" + q.toString(), {method: "POST"});
   const body = await reply.json();
-  if (!reply.ok) { showErrors(body.errors); return; }
+  if (!reply.ok) {
+    showErrors(body.errors);
+    // a problem of the point itself (a heating DSMC cannot run): said by the button too
+    const elsewhere = Object.keys(body.errors).filter(
+      (f) => !["particles", "collisions", "seed", "dsmc"].includes(f));
+    if (elsewhere.length) $("error-dsmc").textContent = elsewhere.map((f) => body.errors[f]).join("; ");
+    return;
+  }
   job = body.id;
   $("dsmc-run").disabled = true;
   $("dsmc-cancel").disabled = false;
