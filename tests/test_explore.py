@@ -284,7 +284,8 @@ def test_dsmc_key_is_the_point_caches_key():
     assert point_key(case, settings, seed + 1) != key
 
 
-def _wait(client, job, seconds=120):
+def _wait(client, job, seconds=900):
+    # long only where the numba kernels are compiled for the first time (a cold cache)
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         state = client.get(f"/api/dsmc/{job}").json()

@@ -126,8 +126,9 @@ def test_page_in_chromium(browser, server, capsys):
     page.fill("#collisions", "8")
     before = revision(page)
     page.click("#dsmc-run")
+    # long only where the numba kernels are compiled for the first time (a cold cache)
     page.wait_for_function("document.getElementById('dsmc-result').textContent.includes('z =')",
-                           timeout=90000)
+                           timeout=900000)
     wait_redraw(page, before)
     traces = page.evaluate("document.getElementById('plot').data.map(t => t.name)")
     assert "DSMC" in traces

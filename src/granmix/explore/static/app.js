@@ -345,7 +345,8 @@ async function follow(state, point) {
   while (state.state === "queued" || state.state === "running") {
     $("dsmc-progress").value = state.progress;
     $("dsmc-result").textContent = state.state === "queued" ? "waiting for the server's DSMC slot\u2026"
-      : `running: ${(100 * state.progress).toFixed(0)} %`;
+      : state.progress > 0 ? `running: ${(100 * state.progress).toFixed(0)} %`
+      : "starting (a first run after installing compiles the DSMC kernels: a minute or two)\u2026";
     await new Promise((r) => setTimeout(r, 250));
     state = await (await fetch("/api/dsmc/" + state.id)).json();
   }
