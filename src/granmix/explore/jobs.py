@@ -179,6 +179,8 @@ class Jobs:
         job = self.get(job_id)
         if job is not None and job.active:
             job.cancel_requested.set()
+            if job.state == "queued":  # its thread has not started a process: done at once
+                job.state, job.message = "cancelled", "cancelled before it started"
         return job
 
     def _run(self, job: Job):
