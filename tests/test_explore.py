@@ -395,3 +395,21 @@ def test_cli_serves_prints_its_url_and_stops_on_ctrl_c(tmp_path):
         proc.stdout.close()
         proc.stderr.close()
     assert proc.returncode == 0 and "Traceback" not in err
+
+
+def test_checks_wait_for_the_servers_slot_and_cancel_while_queued():
+    from granmix.explore.jobs import Jobs
+
+    jobs = Jobs(None, Limits())
+    with jobs._run_lock:  # another page's check holds the server's one DSMC slot
+        job = jobs.start("p", point(**ISSUE_QUERY), {"particles": "200", "collisions": "2"})
+        time.sleep(0.05)
+        assert job.state == "queued"
+        jobs.cancel(job.id)
+        assert job.state == "cancelled" and not job.active
+    time.sleep(0.1)
+    assert job.state == "cancelled" and job.record is None
+    # the page may start another check once its first is no longer active
+    with jobs._run_lock:
+        second = jobs.start("p", point(**ISSUE_QUERY), {"particles": "200", "collisions": "2"})
+        jobs.cancel(second.id)
