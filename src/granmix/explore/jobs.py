@@ -22,7 +22,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from granmix.dsmc.engine import DSMC_HEATINGS
 from granmix.explore.state import FieldError, Point, parse_integer, parse_number
 from granmix.figures.points import DSMCSettings, PointCache, point_key, run_point
 from granmix.theory import steady_state
@@ -60,6 +59,8 @@ class ExploreCase:
 def dsmc_request(point: Point, query, limits: Limits):
     """(case, settings, seed) of a DSMC check, from the page's ``particles``,
     ``collisions`` and ``seed``; :class:`FieldError` where DSMC cannot run it."""
+    from granmix.dsmc.engine import DSMC_HEATINGS  # the engine (numba) only when asked
+
     mix, heating = point.mixture, point.heating
     if mix.dim < 2:
         raise FieldError("dsmc", "dsmc: DSMC needs dim >= 2")
