@@ -284,7 +284,8 @@ def test_dsmc_key_is_the_point_caches_key():
     assert point_key(case, settings, seed + 1) != key
 
 
-def _wait(client, job, seconds=120):
+def _wait(client, job, seconds=900):
+    # long only where the numba kernels are compiled for the first time (a cold cache)
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         state = client.get(f"/api/dsmc/{job}").json()
@@ -394,3 +395,21 @@ def test_cli_serves_prints_its_url_and_stops_on_ctrl_c(tmp_path):
         proc.stdout.close()
         proc.stderr.close()
     assert proc.returncode == 0 and "Traceback" not in err
+
+
+def test_checks_wait_for_the_servers_slot_and_cancel_while_queued():
+    from granmix.explore.jobs import Jobs
+
+    jobs = Jobs(None, Limits())
+    with jobs._run_lock:  # another page's check holds the server's one DSMC slot
+        job = jobs.start("p", point(**ISSUE_QUERY), {"particles": "200", "collisions": "2"})
+        time.sleep(0.05)
+        assert job.state == "queued"
+        jobs.cancel(job.id)
+        assert job.state == "cancelled" and not job.active
+    time.sleep(0.1)
+    assert job.state == "cancelled" and job.record is None
+    # the page may start another check once its first is no longer active
+    with jobs._run_lock:
+        second = jobs.start("p", point(**ISSUE_QUERY), {"particles": "200", "collisions": "2"})
+        jobs.cancel(second.id)

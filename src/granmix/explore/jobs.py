@@ -22,8 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from granmix.dsmc.engine import DSMC_HEATINGS
-from granmix.explore.state import FieldError, Point, _integer, _number
+from granmix.explore.state import FieldError, Point, parse_integer, parse_number
 from granmix.figures.points import DSMCSettings, PointCache, point_key, run_point
 from granmix.theory import steady_state
 
@@ -60,15 +59,17 @@ class ExploreCase:
 def dsmc_request(point: Point, query, limits: Limits):
     """(case, settings, seed) of a DSMC check, from the page's ``particles``,
     ``collisions`` and ``seed``; :class:`FieldError` where DSMC cannot run it."""
+    from granmix.dsmc.engine import DSMC_HEATINGS  # the engine (numba) only when asked
+
     mix, heating = point.mixture, point.heating
     if mix.dim < 2:
         raise FieldError("dsmc", "dsmc: DSMC needs dim >= 2")
     if heating.name not in DSMC_HEATINGS:
         raise FieldError("heating", f"heating: DSMC supports {', '.join(DSMC_HEATINGS)}, "
                          f"not {heating.name}")
-    particles = _integer("particles", str(query.get("particles", "20000")).strip())
-    collisions = _number("collisions", str(query.get("collisions", "50")).strip())
-    seed = _integer("seed", str(query.get("seed", "1")).strip())
+    particles = parse_integer("particles", str(query.get("particles", "20000")).strip())
+    collisions = parse_number("collisions", str(query.get("collisions", "50")).strip())
+    seed = parse_integer("seed", str(query.get("seed", "1")).strip())
     if not limits.min_particles <= particles <= limits.max_particles:
         raise FieldError("particles", f"particles: between {limits.min_particles} and "
                          f"{limits.max_particles} on this server, got {particles}")
@@ -179,6 +180,8 @@ class Jobs:
         job = self.get(job_id)
         if job is not None and job.active:
             job.cancel_requested.set()
+            if job.state == "queued":  # its thread has not started a process: done at once
+                job.state, job.message = "cancelled", "cancelled before it started"
         return job
 
     def _run(self, job: Job):

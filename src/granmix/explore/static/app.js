@@ -322,7 +322,14 @@ async function runDsmc() {
   q.set("seed", $("seed").value.trim());
   const reply = await fetch("/api/dsmc?" + q.toString(), {method: "POST"});
   const body = await reply.json();
-  if (!reply.ok) { showErrors(body.errors); return; }
+  if (!reply.ok) {
+    showErrors(body.errors);
+    // a problem of the point itself (a heating DSMC cannot run): said by the button too
+    const elsewhere = Object.keys(body.errors).filter(
+      (f) => !["particles", "collisions", "seed", "dsmc"].includes(f));
+    if (elsewhere.length) $("error-dsmc").textContent = elsewhere.map((f) => body.errors[f]).join("; ");
+    return;
+  }
   job = body.id;
   $("dsmc-run").disabled = true;
   $("dsmc-cancel").disabled = false;
@@ -338,7 +345,8 @@ async function follow(state, point) {
   while (state.state === "queued" || state.state === "running") {
     $("dsmc-progress").value = state.progress;
     $("dsmc-result").textContent = state.state === "queued" ? "waiting for the server's DSMC slot\u2026"
-      : `running: ${(100 * state.progress).toFixed(0)} %`;
+      : state.progress > 0 ? `running: ${(100 * state.progress).toFixed(0)} %`
+      : "starting (a first run after installing compiles the DSMC kernels: a minute or two)\u2026";
     await new Promise((r) => setTimeout(r, 250));
     state = await (await fetch("/api/dsmc/" + state.id)).json();
   }
