@@ -44,7 +44,8 @@ def test_issue_query_is_the_cli_point():
 
 
 def test_pair_alphas_and_heating_species():
-    p = point(mass="1,2,3", alpha11="0.7", alpha22="0.9", alpha12="0.8", heating="elastic-bath",
+    p = point(mass="1,2,3", alpha11="0.7", alpha22="0.9", alpha12="0.8", alpha13="1",
+              alpha23="1", alpha33="1", heating="elastic-bath",
               bath="3", x="alpha12")
     a = p.mixture.restitution
     assert (a[0, 0], a[1, 1], a[0, 1], a[1, 0]) == (0.7, 0.9, 0.8, 0.8)
@@ -75,7 +76,7 @@ def test_packing_makes_density_a_composition():
     ({"chi": "bmcsl", "dim": "2", "packing": "0.3"}, "chi", "3D"),
     ({"packing": "-1"}, "packing", "> 0"),
     ({"x": "colour"}, "x", "unknown axis"),
-    ({"alpha11": "0.7", "x": "alpha"}, "x", "one pair"),
+    ({"alpha11": "0.7", "alpha22": "0.9", "alpha12": "0.8", "x": "alpha"}, "x", "one pair"),
     ({"alpha": "0.9", "alpha12": "0.8"}, "alpha", "not both"),
     ({"closure": "nonsense"}, "closure", "unknown closure"),
     ({"ratio": "13"}, "ratio", "outside 1..2"),
@@ -111,7 +112,7 @@ def test_closure_list_follows_the_theory(monkeypatch):
 # ------------------------------------------------------------------ curve
 def test_current_point_is_granmix_ratio():
     curve = compute_curve(point(**ISSUE_QUERY))
-    mixture = mixture_from_options(3, ("1", "3.6"), (), (), ("0.85",), "boltzmann", None)
+    mixture = mixture_from_options(3, ("1 3.6",), (), (), ("0.85",), "boltzmann", None)
     heating = heating_from_options("white-noise", 1.0, 1.0, 2, 1, 2)
     assert curve.temperature_ratio == steady_state(mixture, heating).temperature_ratio
     assert f"{curve.temperature_ratio:.6g}" == "0.700665"  # README's granmix ratio output

@@ -301,7 +301,7 @@ def _point_values(frame, defaults, path):
             values = np.full(rows, defaults.get(col.option), dtype=object)
         out[name] = values
     for name, choices in (("heating", HEATING_CHOICES), ("chi", CHI_CHOICES),
-                          ("closure", CLOSURES)):
+                          ("closure", tuple(CLOSURES))):
         bad = ~np.isin(out[name].astype(str), choices)
         if bad.any():
             k = int(np.argmax(bad))

@@ -198,7 +198,7 @@ def build_point(state: State) -> Point:
                          f"{', '.join(closures())}")
     packing = parse_number("packing", state.packing) if state.packing else None
     if state.alpha_pairs:
-        alpha = tuple(f"{k}={v}" for k, v in state.alpha_pairs.items())
+        alpha = (" ".join(f"{k}={v}" for k, v in state.alpha_pairs.items()),)
     else:
         alpha = _tokens(state.alpha)
     try:
