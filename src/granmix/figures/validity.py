@@ -17,10 +17,11 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import FormatStrFormatter, NullFormatter
 
 from granmix.atomic import atomic_write_text
 from granmix.figures.draw import PANEL_SIZE, write_figure
-from granmix.figures.model import HEATING_NAMES, PARAM_NAMES, SONINE
+from granmix.figures.model import HEATING_NAMES, PARAM_NAMES, SONINE, theory_state
 
 __all__ = ["CLOSURES_DRAWN", "departures", "closure_stats", "figure7", "figure8",
            "a2_agreement", "FIG7_STEM", "FIG8_STEM", "A2_TOLERANCE", "A2_THRESHOLD"]
@@ -39,13 +40,17 @@ def departures(points) -> list[dict]:
     """One dict per DSMC point (``points``: Case -> PointResult), in a stable order."""
     rows = []
     for case, point in sorted(points.items(), key=lambda cp: tuple(cp[0].as_dict().values())):
-        row = {"case": case, "dsmc": point.gamma, "dsmc_err": point.gamma_err,
-               "dsmc_a2": tuple(point.record.get("a2") or (np.nan, np.nan))}
+        rows.append({"case": case, "dsmc": point.gamma, "dsmc_err": point.gamma_err,
+                     "dsmc_a2": tuple(point.record.get("a2") or (np.nan, np.nan))})
+    # the theory of every point of one heating in one vectorised call per closure
+    for heating in {r["case"].heating for r in rows}:
+        sub = [r for r in rows if r["case"].heating == heating]
+        params = {k: np.array([getattr(r["case"], k) for r in sub]) for k in PARAM_NAMES}
         for closure in CLOSURES_DRAWN:
-            gamma, ok, a2 = case.theory_state(closure)
-            row[closure] = gamma if ok else np.nan
-            row[f"{closure}_a2"] = a2
-        rows.append(row)
+            gamma, ok, a2 = theory_state(heating, **params, closure=closure)
+            for r, g, good, a in zip(sub, gamma, ok, a2):
+                r[closure] = float(g) if good else np.nan
+                r[f"{closure}_a2"] = tuple(float(x) for x in a)
     return rows
 
 
@@ -90,8 +95,11 @@ def figure7(rows, out_dir) -> list[Path]:
                 ax.text(0.5, 0.5, "no DSMC points", ha="center", transform=ax.transAxes)
             elif log:
                 ax.set_xscale("log")
+                # plain tick labels (no mathtext), none at the minor ticks
+                ax.xaxis.set_major_formatter(FormatStrFormatter("%g"))
+                ax.xaxis.set_minor_formatter(NullFormatter())
             ax.set_xlabel(f"{xname} (dimensionless)")
-            ax.set_ylabel(r"$\gamma_{DSMC} - \gamma_{theory}$")
+            ax.set_ylabel("gamma DSMC - gamma theory")
             ax.set_title(f"{heating} ({len(sub)} points)", fontsize=10)
             ax.grid(True, color="0.88", linewidth=0.6)
             if sub:
