@@ -3,7 +3,9 @@
 Dimensions: one per axis (named as in the spec, coordinates the axis
 values), ``species`` (1..N) and ``partner`` (1..N, for collision counts).
 Theory variables: ``temperature_ratio``, ``temperatures``, ``cooling_rates``,
-``theory_success``.  DSMC variables (NaN / -1 where DSMC did not run):
+``theory_success`` (with ``compute.closures``: ``a2`` and, for each closure after the
+first, ``<closure>_temperature_ratio``, ``_temperatures``, ``_a2``, ``_theory_success``).
+DSMC variables (NaN / -1 where DSMC did not run):
 ``dsmc_done``, ``dsmc_temperature_ratio``, ``dsmc_temperature_ratio_err``,
 ``dsmc_temperatures``, ``dsmc_temperatures_err``, ``dsmc_a2``, ``dsmc_a2_err``,
 ``dsmc_collisions``, ``dsmc_wall_seconds``, ``dsmc_collisions_per_second``,
@@ -47,6 +49,27 @@ def _coord(axis):
     return np.array(values, dtype=float)
 
 
+def _closure_variables(spec, theory, dims) -> dict:
+    """The theory variables of the spec's closures after the first (name-prefixed), and
+    the first closure's a2 where it is not the Gaussian one."""
+    out = {}
+    if "a2" in theory:
+        out["a2"] = (dims + ("species",), theory["a2"],
+                     {"long_name": f"first-Sonine kurtosis a2, closure {spec.closures[0]}"})
+    for closure in spec.closures[1:]:
+        p = closure.replace("-", "_") + "_"
+        what = f"kinetic theory, closure {closure}"
+        out[p + "temperature_ratio"] = (dims, theory[p + "temperature_ratio"],
+                                        {"long_name": f"T1/T2, {what}"})
+        out[p + "temperatures"] = (dims + ("species",), theory[p + "temperatures"],
+                                   {"long_name": f"species temperatures, {what}"})
+        out[p + "a2"] = (dims + ("species",), theory[p + "a2"],
+                         {"long_name": f"first-Sonine kurtosis a2, {what}"})
+        out[p + "theory_success"] = (dims, theory[p + "theory_success"].astype(bool),
+                                     {"long_name": f"whether a steady state was found, {what}"})
+    return out
+
+
 def assemble(spec: SweepSpec, theory: dict | None, points: dict) -> xr.Dataset:
     """The Dataset of ``spec`` from the theory arrays and the stored DSMC records."""
     from granmix import __version__
@@ -66,6 +89,7 @@ def assemble(spec: SweepSpec, theory: dict | None, points: dict) -> xr.Dataset:
                                  {"long_name": "collisional cooling rates, kinetic theory"})
         data["theory_success"] = (dims, theory["theory_success"].astype(bool),
                                   {"long_name": "whether a unique steady state was found"})
+        data.update(_closure_variables(spec, theory, dims))
     attrs = {
         "title": spec.data.get("title", "granmix sweep"),
         "spec": spec.text,

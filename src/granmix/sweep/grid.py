@@ -264,26 +264,44 @@ class Grid:
                 raise self.spec.error("dim", "DSMC needs dim >= 2")
 
     def theory(self) -> dict:
-        """Solve the theory at every point: arrays over the grid (flat, then reshaped)."""
+        """Solve the theory at every point, for each closure of the spec: arrays over the
+        grid (flat, then reshaped); closures after the first carry their name as a prefix
+        and add the first-Sonine kurtoses ``<name>_a2``."""
+        out = {}
+        for k, closure in enumerate(self.spec.closures):
+            arrays = self._theory(closure)
+            if k == 0:
+                out.update({key: v for key, v in arrays.items() if key != "a2"})
+                if closure != "gaussian":
+                    out["a2"] = arrays["a2"]
+            else:
+                prefix = closure.replace("-", "_") + "_"
+                out.update({prefix + key: v for key, v in arrays.items()})
+        return out
+
+    def _theory(self, closure: str) -> dict:
         from granmix.theory import steady_state
 
         size, n = self.spec.n_points, self.n_species
         ratio = np.full(size, np.nan)
         temps = np.full((size, n), np.nan)
         zeta = np.full((size, n), np.nan)
+        a2 = np.full((size, n), np.nan)
         ok = np.zeros(size, dtype=bool)
         for _, indices, mixture, heating in self.groups():
             try:
-                res = steady_state(mixture, heating, method=self.spec.method)
+                res = steady_state(mixture, heating, method=self.spec.method, closure=closure)
             except ParameterError as exc:
                 raise self.blame(exc) from None
             ratio[indices] = np.asarray(res.temperature_ratio).reshape(-1)
             temps[indices] = np.asarray(res.temperatures).reshape(-1, n)
             zeta[indices] = np.asarray(res.cooling_rates).reshape(-1, n)
+            a2[indices] = np.asarray(res.a2).reshape(-1, n)
             ok[indices] = np.asarray(res.success).reshape(-1)
         shape = self.shape
         return {"temperature_ratio": ratio.reshape(shape), "temperatures": temps.reshape(shape + (n,)),
-                "cooling_rates": zeta.reshape(shape + (n,)), "theory_success": ok.reshape(shape)}
+                "cooling_rates": zeta.reshape(shape + (n,)), "theory_success": ok.reshape(shape),
+                "a2": a2.reshape(shape + (n,))}
 
     # ---------------------------------------------------------------- DSMC
     def dsmc_indices(self) -> np.ndarray:

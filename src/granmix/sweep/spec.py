@@ -64,7 +64,7 @@ MIXTURE_KEYS = _SCALAR_MIXTURE + _LIST_MIXTURE + ("massK", "diameterK", "density
 AXIS_KEYS = tuple(k for k in _SCALAR_MIXTURE) + ("massK", "diameterK", "densityK", "alphaIJ",
                                                  "heating") + _HEATING_SCALARS
 _DSMC_KEYS = ("particles", "collisions", "seed", "burn_in", "every", "points")
-_COMPUTE_KEYS = ("theory", "method", "dsmc")
+_COMPUTE_KEYS = ("theory", "method", "dsmc", "closures")
 _TOP_KEYS = ("title", "description", "mixture", "heating", "axes", "compute")
 
 #: which mechanism takes which option
@@ -194,6 +194,9 @@ class SweepSpec:
         (the mechanism under the key ``heating``).
     axes : the grid axes in spec order.
     theory, method : whether (and how) the kinetic theory is solved.
+    closures : the theory's closures (names of :data:`granmix.theory.CLOSURES`), each
+        solved at every point; the first is stored as ``temperature_ratio`` etc., any
+        other with its name as a prefix (``sonine_temperature_ratio``, ``sonine_a2``).
     dsmc : :class:`DSMCSettings` or None.
     hash : hex digest of the canonical spec (comments, layout, title and
         description do not count).
@@ -209,6 +212,7 @@ class SweepSpec:
     dsmc: DSMCSettings | None
     hash: str
     origins: dict = field(repr=False, default_factory=dict)
+    closures: tuple = ("gaussian",)
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -365,13 +369,14 @@ class _Checker:
         self.species_consistency(fixed, n)
         axes = self.axes(data.get("axes", {}), fixed, n)
         theory, method, dsmc = self.compute(data.get("compute", {}), axes)
+        closures = self.closures(data.get("compute", {}))
         self.mechanisms(fixed, axes, n)
         # the title and description do not change any number: not hashed
         hashed = {k: v for k, v in data.items() if k not in ("title", "description")}
         digest = hashlib.sha256(_canonical(hashed).encode()).hexdigest()[:16]
         spec = SweepSpec(source=self.source, text=self.text, data=data, fixed=fixed,
                          axes=tuple(axes), theory=theory, method=method, dsmc=dsmc, hash=digest,
-                         origins=self.origins)
+                         origins=self.origins, closures=closures)
         # build every point's mixture once: catches combined errors (close packing, ...)
         from granmix.sweep.grid import Grid
 
@@ -529,6 +534,24 @@ class _Checker:
         if not theory and dsmc is None:
             self.fail(("compute",), "compute", "nothing to compute: theory = false and no dsmc")
         return theory, method, dsmc
+
+    def closures(self, table):
+        from granmix.theory import CLOSURES
+
+        raw = table.get("closures", ["gaussian"])
+        path = ("compute", "closures")
+        if (not isinstance(raw, list) or not raw
+                or not all(isinstance(c, str) for c in raw)):
+            self.fail(path, "closures", 'give a list of closure names, e.g. ["gaussian", "sonine"]')
+        for c in raw:
+            if c not in CLOSURES:
+                self.fail(path, "closures",
+                          f"unknown closure {c!r}; choose from {', '.join(CLOSURES)}")
+        if len(set(raw)) != len(raw):
+            self.fail(path, "closures", "a closure appears twice")
+        if raw[0] != "gaussian" and "gaussian" in raw:
+            self.fail(path, "closures", '"gaussian" must come first when given')
+        return tuple(raw)
 
     def dsmc(self, raw, axes):
         def path(k):
