@@ -20,7 +20,10 @@ from granmix.mixture import ParameterError
 @click.option("--logx/--linx", default=None,
               help="Logarithmic or linear x axis (default: as the axis was spaced).")
 @click.option("--title", default=None, help="Title (default: the spec's title).")
-def plot(results, x, hue, sel, out, logx, title):
+@click.option("--departure", "departure", default=None, metavar="CLOSURE",
+              help="Instead: a heat map of DSMC - theory (gaussian, sonine, ... as the sweep "
+                   "computed it) over --x and --hue.")
+def plot(results, x, hue, sel, out, logx, title, departure):
     """Plot gamma = T1/T2 of a sweep: theory lines, DSMC points with error bars.
 
       granmix plot results.nc --x mass_ratio --hue alpha --out gamma.pdf
@@ -42,5 +45,5 @@ def plot(results, x, hue, sel, out, logx, title):
     except (OSError, ValueError) as exc:
         raise ParameterError(f"results: cannot read {path} as netCDF: {exc}") from None
     out = Path(out) if out is not None else path.with_suffix(".png")
-    save_sweep_plot(ds, out, x, hue, select=select, logx=logx, title=title)
+    save_sweep_plot(ds, out, x, hue, select=select, logx=logx, title=title, departure=departure)
     click.echo(f"wrote {out}", err=True)

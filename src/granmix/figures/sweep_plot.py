@@ -16,7 +16,7 @@ from matplotlib.figure import Figure
 
 from granmix.mixture import ParameterError
 
-__all__ = ["plot_sweep", "save_sweep_plot", "select_values", "LABELS"]
+__all__ = ["plot_sweep", "plot_departure_map", "save_sweep_plot", "select_values", "LABELS"]
 
 #: axis labels of the spec keys
 LABELS = {
@@ -160,13 +160,77 @@ def plot_sweep(ds, x: str, hue: str | None = None, *, select=None, logx: bool | 
     return fig
 
 
-def save_sweep_plot(ds, out, x: str, hue: str | None = None, **kwargs) -> Path:
-    """Draw with :func:`plot_sweep` and write ``out`` (.png at 150 dpi, .pdf or .svg)."""
+def _theory_variable(ds, closure: str) -> str:
+    """The Dataset variable of the theory with ``closure`` (the first closure of the spec
+    is stored as ``temperature_ratio``, the others with their name as a prefix)."""
+    prefixed = closure.replace("-", "_") + "_temperature_ratio"
+    if prefixed in ds:
+        return prefixed
+    first = "gaussian"
+    try:
+        import json
+
+        spec = json.loads(ds.attrs.get("spec_json", "{}"))
+        first = spec.get("compute", {}).get("closures", ["gaussian"])[0]
+    except (ValueError, TypeError, AttributeError, IndexError):
+        pass
+    if closure == first and "temperature_ratio" in ds:
+        return "temperature_ratio"
+    raise ParameterError(f"departure: the file holds no theory with closure {closure!r} "
+                         "(sweep with compute.closures)")
+
+
+def plot_departure_map(ds, x: str, y: str, closure: str = "gaussian", *, select=None,
+                       title: str | None = None) -> Figure:
+    """Heat map of DSMC - theory (``closure``) over the axes ``x`` and ``y``, the value
+    written in each cell; cells without DSMC are left blank."""
+    if y is None:
+        raise ParameterError("hue: a departure map needs a second axis (--hue)")
+    sub, fixed = select_values(ds, x, y, select)
+    if "dsmc_temperature_ratio" not in sub:
+        raise ParameterError("results: the file holds no DSMC temperature ratios")
+    name = _theory_variable(sub, closure)
+    diff = (sub["dsmc_temperature_ratio"] - sub[name]).transpose(y, x)
+    done = sub["dsmc_done"].transpose(y, x).values.astype(bool)
+    values = np.where(done, diff.values.astype(float), np.nan)
+    fig = Figure(figsize=(5.2, 3.9), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    finite = values[np.isfinite(values)]
+    span = float(np.max(np.abs(finite))) if finite.size else 1.0
+    image = ax.imshow(values, origin="lower", aspect="auto", cmap="RdBu_r",
+                      vmin=-span, vmax=span)
+    for (i, j), v in np.ndenumerate(values):
+        if np.isfinite(v):
+            ax.text(j, i, f"{v:+.4f}", ha="center", va="center", fontsize=7)
+    ax.set_xticks(np.arange(values.shape[1]), [_fmt(v) for v in sub[x].values])
+    ax.set_yticks(np.arange(values.shape[0]), [_fmt(v) for v in sub[y].values])
+    ax.set_xlabel(LABELS.get(x, x))
+    ax.set_ylabel(LABELS.get(y, y))
+    fig.colorbar(image, ax=ax, label=f"DSMC - theory ({closure})")
+    parts = [f"{LABELS.get(k, k)} = {_fmt(v)}" for k, v in fixed.items()]
+    if title is None:
+        title = ds.attrs.get("title", "")
+    text = "\n".join(t for t in (title, ", ".join(parts)) if t)
+    if text:
+        ax.set_title(text, fontsize=9)
+    return fig
+
+
+def save_sweep_plot(ds, out, x: str, hue: str | None = None, *, departure: str | None = None,
+                    **kwargs) -> Path:
+    """Draw with :func:`plot_sweep` (or, with ``departure`` = a closure name,
+    :func:`plot_departure_map` over ``x`` and ``hue``) and write ``out`` (.png at
+    150 dpi, .pdf or .svg)."""
     out = Path(out)
     suffix = out.suffix.lower()
     if suffix not in (".png", ".pdf", ".svg"):
         raise ParameterError(f"out: {out.name}: give a .png, .pdf or .svg file name")
-    fig = plot_sweep(ds, x, hue, **kwargs)
+    if departure is not None:
+        kwargs.pop("logx", None)
+        fig = plot_departure_map(ds, x, hue, departure, **kwargs)
+    else:
+        fig = plot_sweep(ds, x, hue, **kwargs)
     out.parent.mkdir(parents=True, exist_ok=True)
     if suffix == ".png":
         fig.savefig(out, dpi=150, metadata={"Software": None})
