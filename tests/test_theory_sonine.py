@@ -229,3 +229,19 @@ def test_free_cooling_one_material_against_dsmc():
 def test_unknown_closure_is_a_parameter_error():
     with pytest.raises(ParameterError, match="closure"):
         steady_state(Mixture.binary(2.0), WhiteNoise(), closure="sonnine")
+
+
+def test_no_plausible_number_where_the_expansion_fails():
+    # a few heavy, small grains among light, strongly inelastic ones under white
+    # noise: the heavy species' a2 goes beyond the limit
+    from granmix.theory.sonine import A2_LIMIT
+
+    mix = Mixture.binary(np.array([2.0, 32.54]), np.array([1.0, 0.3959]),
+                         np.array([1.0, 0.4532]),
+                         np.array([[[0.9, 0.9], [0.9, 0.9]], [[0.3237, 0.9307], [0.9307, 0.8686]]]))
+    res = steady_state(mix, WhiteNoise(), closure="sonine")
+    gauss = steady_state(mix, WhiteNoise())
+    assert gauss.success.all()
+    assert res.success[0] and not res.success[1]
+    assert "a2" in res.message[1] and str(A2_LIMIT) in res.message[1]
+    assert np.isnan(res.temperature_ratio[1]) and np.all(np.isnan(res.a2[1]))

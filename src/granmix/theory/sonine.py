@@ -265,7 +265,11 @@ def _finish(mixture, heating, gaussian, T, a, w, b, ok, nit, form, zeta=None):
     else:
         off = np.zeros(size, dtype=bool)
     ok &= ~wild & ~off
-    T = np.where(ok0[:, None], T, T0)
+    # no plausible number where no state was found: NaN (the Gaussian's own values where
+    # the Gaussian state itself failed)
+    T = np.where(ok[:, None], T, np.where(ok0[:, None], np.nan, T0))
+    a = np.where(ok[:, None], a, np.nan)
+    zeta = np.where(ok[:, None], zeta, np.nan)
     return (T.reshape(shape + (n,)), a.reshape(shape + (n,)), zeta.reshape(shape + (n,)),
             ok.reshape(shape), messages.reshape(shape), nit.reshape(shape))
 
