@@ -245,3 +245,29 @@ def test_no_plausible_number_where_the_expansion_fails():
     assert res.success[0] and not res.success[1]
     assert "a2" in res.message[1] and str(A2_LIMIT) in res.message[1]
     assert np.isnan(res.temperature_ratio[1]) and np.all(np.isnan(res.a2[1]))
+
+
+def test_free_cooling_transient_reaches_the_scaling_solution():
+    # an independent route to the free-cooling fourth-moment balance: the unforced moment
+    # equations, integrated while the mixture cools (Haff), settle on the scaled state
+    from granmix.theory import relax
+
+    mix = Mixture.binary(3.0, 1.5, 0.7, 0.6)
+    traj = relax(mix, FreeCooling(), [1.0, 2.0], closure="sonine-full", duration=60)
+    ref = steady_state(mix, FreeCooling(), closure="sonine-full")
+    assert traj.success and traj.temperatures[-1, 0] < 1e-3  # it has cooled by 10^3
+    assert traj.temperature_ratio[-1] == pytest.approx(ref.temperature_ratio, rel=1e-7)
+    assert np.allclose(traj.a2[-1], ref.a2, atol=1e-7)
+
+
+@pytest.mark.parametrize("closure", SONINE)
+def test_white_noise_and_bath_transients_reach_the_steady_state(closure):
+    from granmix.theory import relax
+
+    mix = Mixture.binary(3.0, 1.5, 0.7, {"11": 0.6, "22": 0.8, "12": 0.7})
+    for heating, start in ((WhiteNoise(), [1.0, 1.0]), (ElasticBath(bath=1), [3.0, 1.0])):
+        traj = relax(mix, heating, start, closure=closure, duration=300)
+        ref = steady_state(mix, heating, closure=closure)
+        assert np.allclose(traj.temperatures[-1], ref.temperatures, rtol=1e-7)
+        assert np.allclose(traj.a2[-1], ref.a2, atol=1e-8)
+    assert traj.a2[-1, 1] == 0.0  # the bath stays Maxwellian

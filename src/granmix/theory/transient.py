@@ -23,7 +23,7 @@ from granmix.heating import EnergyInput, FreeCooling, GaussianThermostat, held_s
 from granmix.mixture import Mixture, ParameterError
 from granmix.theory.balance import collision_frequency, collisional_loss
 
-__all__ = ["Transient", "relax", "relax_to_steady", "temperature_rates"]
+__all__ = ["Transient", "relax", "relax_to_steady", "temperature_rates", "sonine_rates"]
 
 
 @dataclass(frozen=True)
@@ -34,6 +34,8 @@ class Transient:
     temperatures : (K, N) T_i(t).
     temperature_ratio : (K,) T1/T2.
     success, message, nfev : from the ODE solver.
+    a2 : (K, N) first Sonine coefficients a2_i(t) (zeros for the Gaussian closure).
+    closure : the closure integrated.
     """
 
     time: np.ndarray
@@ -44,6 +46,46 @@ class Transient:
     nfev: int
     mixture: Mixture = field(repr=False)
     heating: object = field(repr=False)
+    a2: np.ndarray = None
+    closure: str = "gaussian"
+
+
+def sonine_rates(mixture: Mixture, heating, temperatures, a2, form: str = "linear"):
+    """(dT_i/dt, da2_i/dt) of the first-Sonine moment equations (single point).
+
+    With theta_i = 2 T_i/m_i, <v^2>_i = d theta_i/2 and <v^4>_i = d(d+2) theta_i^2 (1 + a2_i)/4:
+    d theta_i/dt = (2/d)(M2_i + h2_i) and
+    da2_i/dt = [4 (M4_i + h4_i)/(d(d+2)) - 2 theta_i (1 + a2_i) d theta_i/dt] / theta_i^2,
+    M2, M4 the collision moments (:func:`granmix.theory.sonine.collision_moments`,
+    ``form`` "linear" or "full"), h2_i = d FT_i/m_i the heating's input (zero in free
+    cooling, zeta d theta_i/2 for the Gaussian thermostat) and h4_i its
+    ``fourth_moment_input``.  Held species do not move.
+    """
+    from granmix.theory.sonine import collision_moments
+    from granmix.theory.steady import _partner_density, energy_input
+
+    T = np.asarray(temperatures, dtype=float)
+    a = np.asarray(a2, dtype=float)
+    d = mixture.dim
+    theta = 2.0 * T / mixture.mass
+    m2, m4 = collision_moments(mixture, T, a, density=_partner_density(mixture, heating),
+                               form=form)
+    if isinstance(heating, GaussianThermostat):
+        n = mixture.density
+        loss = -mixture.mass * m2 / d
+        h2 = 0.5 * d * theta * np.sum(n * loss) / np.sum(n * T)
+    elif isinstance(heating, FreeCooling):
+        h2 = np.zeros_like(T)
+    else:
+        h2 = d * energy_input(heating, mixture, T) / mixture.mass
+    h4 = heating.fourth_moment_input(d, theta, a, h2)
+    dtheta = (2.0 / d) * (m2 + h2)
+    da = (4.0 * (m4 + h4) / (d * (d + 2)) - 2.0 * theta * (1.0 + a) * dtheta) / theta**2
+    dT = 0.5 * mixture.mass * dtheta
+    held = held_species(heating, mixture.n_species)
+    dT[held] = 0.0
+    da[held] = 0.0
+    return dT, da
 
 
 def temperature_rates(mixture: Mixture, heating, temperatures) -> np.ndarray:
@@ -65,8 +107,16 @@ def temperature_rates(mixture: Mixture, heating, temperatures) -> np.ndarray:
 
 
 def relax(mixture: Mixture, heating, initial_temperatures, *, times=None, duration=None,
-          method: str = "LSODA", rtol: float = 1e-10, atol: float = 1e-12) -> Transient:
+          method: str = "LSODA", rtol: float = 1e-10, atol: float = 1e-12,
+          closure: str = "gaussian", initial_a2=None) -> Transient:
     """Integrate the temperature equations from ``initial_temperatures``.
+
+    closure : ``"gaussian"`` (the temperatures alone, eq:T1T2's transients) or a
+        first-Sonine closure (``"sonine"`` = ``"sonine-linear"``, ``"sonine-full"``):
+        temperatures and a2_i together (:func:`sonine_rates`), from ``initial_a2``
+        (default 0; held species stay Maxwellian).  The linear form linearises the
+        collision moments only, so its free-cooling transient settles O(a2^2) away from
+        the linearised scaling state of ``steady_state``; the full form's settles on it.
 
     times : output times (the integration runs from 0 to their maximum), or
     duration : total time; None gives 200 mean collision times at the start
@@ -96,16 +146,37 @@ def relax(mixture: Mixture, heating, initial_temperatures, *, times=None, durati
     if times.ndim != 1 or np.any(np.diff(times) < 0) or times[0] < 0:
         raise ParameterError("times: must be an increasing 1-D array of times >= 0")
 
-    def rhs(_t, u):
-        T = np.exp(u)
-        return temperature_rates(mixture, heating, T) / T
+    from granmix.theory.steady import CLOSURES
 
-    sol = solve_ivp(rhs, (0.0, float(times[-1])), np.log(T0), t_eval=times, method=method,
+    if closure not in CLOSURES:
+        raise ParameterError(f"closure: unknown closure {closure!r}; "
+                             f"choose one of {', '.join(CLOSURES)}")
+    if closure == "gaussian":
+        def rhs(_t, u):
+            T = np.exp(u)
+            return temperature_rates(mixture, heating, T) / T
+
+        y0 = np.log(T0)
+    else:
+        form = "full" if closure == "sonine-full" else "linear"
+        a0 = np.zeros(n) if initial_a2 is None else np.array(initial_a2, dtype=float)
+        if a0.shape != (n,) or np.any(~np.isfinite(a0)):
+            raise ParameterError(f"initial_a2: give {n} finite values")
+        a0[held] = 0.0
+
+        def rhs(_t, y):
+            T = np.exp(y[:n])
+            dT, da = sonine_rates(mixture, heating, T, y[n:], form)
+            return np.concatenate([dT / T, da])
+
+        y0 = np.concatenate([np.log(T0), a0])
+    sol = solve_ivp(rhs, (0.0, float(times[-1])), y0, t_eval=times, method=method,
                     rtol=rtol, atol=atol)
-    T = np.exp(sol.y.T) if sol.y.size else np.empty((0, n))
+    T = np.exp(sol.y[:n].T) if sol.y.size else np.empty((0, n))
+    a2 = sol.y[n:].T if closure != "gaussian" and sol.y.size else np.zeros_like(T)
     return Transient(time=sol.t, temperatures=T, temperature_ratio=T[:, 0] / T[:, 1],
                      success=bool(sol.success), message=str(sol.message), nfev=int(sol.nfev),
-                     mixture=mixture, heating=heating)
+                     mixture=mixture, heating=heating, a2=a2, closure=closure)
 
 
 def relax_to_steady(mixture: Mixture, heating, initial_temperatures, *, tol: float = 1e-9,
