@@ -35,8 +35,7 @@ import math
 
 import numpy as np
 
-from granmix.heating import (ElasticBath, EnergyInput, FreeCooling, GaussianThermostat,
-                             held_species)
+from granmix.heating import EnergyInput, FreeCooling, GaussianThermostat, held_species
 from granmix.theory import _sonine_moments
 
 __all__ = ["collision_moments", "sonine_residuals", "FORMS", "A2_LIMIT", "solve_sonine"]
