@@ -82,6 +82,16 @@ def select_values(ds, x, hue=None, select=None):
     return sub, fixed
 
 
+def _set_title(ax, ds, fixed, title):
+    """The spec's title (or ``title``) and the values of the axes held fixed."""
+    parts = [f"{LABELS.get(k, k)} = {_fmt(v)}" for k, v in fixed.items()]
+    if title is None:
+        title = ds.attrs.get("title", "")
+    text = "\n".join(t for t in (title, ", ".join(parts)) if t)
+    if text:
+        ax.set_title(text, fontsize=9)
+
+
 def _fmt(value) -> str:
     if isinstance(value, (float, np.floating)):
         return f"{float(value):.4g}"
@@ -140,12 +150,7 @@ def plot_sweep(ds, x: str, hue: str | None = None, *, select=None, logx: bool | 
         ax.set_xscale("log")
     ax.set_xlabel(LABELS.get(x, x))
     ax.set_ylabel(r"$\gamma = T_1/T_2$")
-    parts = [f"{LABELS.get(k, k)} = {_fmt(v)}" for k, v in fixed.items()]
-    if title is None:
-        title = ds.attrs.get("title", "")
-    text = "\n".join(t for t in (title, ", ".join(parts)) if t)
-    if text:
-        ax.set_title(text, fontsize=9)
+    _set_title(ax, ds, fixed, title)
     ax.grid(True, color="0.88", linewidth=0.6)
     if hue is not None or (has_theory and has_dsmc):
         handles, labels = ax.get_legend_handles_labels()
@@ -208,12 +213,7 @@ def plot_departure_map(ds, x: str, y: str, closure: str = "gaussian", *, select=
     ax.set_xlabel(LABELS.get(x, x))
     ax.set_ylabel(LABELS.get(y, y))
     fig.colorbar(image, ax=ax, label=f"DSMC - theory ({closure})")
-    parts = [f"{LABELS.get(k, k)} = {_fmt(v)}" for k, v in fixed.items()]
-    if title is None:
-        title = ds.attrs.get("title", "")
-    text = "\n".join(t for t in (title, ", ".join(parts)) if t)
-    if text:
-        ax.set_title(text, fontsize=9)
+    _set_title(ax, ds, fixed, title)
     return fig
 
 
