@@ -16,9 +16,8 @@ from matplotlib.figure import Figure
 
 from granmix.mixture import ParameterError
 
-__all__ = ["plot_sweep", "save_sweep_plot", "select_values", "write_figure", "figure_suffix",
-           "LABELS",
-           "CONTINUOUS_HUE"]
+__all__ = ["plot_sweep", "plot_departure_map", "save_sweep_plot", "select_values",
+           "write_figure", "figure_suffix", "LABELS", "CONTINUOUS_HUE"]
 
 #: a numeric hue axis with more values than this is drawn with a colour map and a
 #: colour bar instead of one legend entry per value
@@ -88,6 +87,16 @@ def select_values(ds, x, hue=None, select=None):
     return sub, fixed
 
 
+def _set_title(ax, ds, fixed, title):
+    """The spec's title (or ``title``) and the values of the axes held fixed."""
+    parts = [f"{LABELS.get(k, k)} = {_fmt(v)}" for k, v in fixed.items()]
+    if title is None:
+        title = ds.attrs.get("title", "")
+    text = "\n".join(t for t in (title, ", ".join(parts)) if t)
+    if text:
+        ax.set_title(text, fontsize=9)
+
+
 def _fmt(value) -> str:
     if isinstance(value, (float, np.floating)):
         return f"{float(value):.4g}"
@@ -152,12 +161,7 @@ def plot_sweep(ds, x: str, hue: str | None = None, *, select=None, logx: bool | 
         ax.set_xscale("log")
     ax.set_xlabel(LABELS.get(x, x))
     ax.set_ylabel(r"$\gamma = T_1/T_2$")
-    parts = [f"{LABELS.get(k, k)} = {_fmt(v)}" for k, v in fixed.items()]
-    if title is None:
-        title = ds.attrs.get("title", "")
-    text = "\n".join(t for t in (title, ", ".join(parts)) if t)
-    if text:
-        ax.set_title(text, fontsize=9)
+    _set_title(ax, ds, fixed, title)
     ax.grid(True, color="0.88", linewidth=0.6)
     if colorbar is not None:
         fig.colorbar(colorbar, ax=ax, label=LABELS.get(hue, hue))
@@ -174,13 +178,73 @@ def plot_sweep(ds, x: str, hue: str | None = None, *, select=None, logx: bool | 
     return fig
 
 
-def save_sweep_plot(ds, out, x: str, hue: str | None = None, **kwargs) -> Path:
-    """Draw with :func:`plot_sweep` and write ``out`` (.png at 150 dpi, .pdf or .svg)."""
+def _theory_variable(ds, closure: str) -> str:
+    """The Dataset variable of the theory with ``closure`` (the first closure of the spec
+    is stored as ``temperature_ratio``, the others with their name as a prefix)."""
+    prefixed = closure.replace("-", "_") + "_temperature_ratio"
+    if prefixed in ds:
+        return prefixed
+    first = "gaussian"
+    try:
+        import json
+
+        spec = json.loads(ds.attrs.get("spec_json", "{}"))
+        first = spec.get("compute", {}).get("closures", ["gaussian"])[0]
+    except (ValueError, TypeError, AttributeError, IndexError):
+        pass
+    if closure == first and "temperature_ratio" in ds:
+        return "temperature_ratio"
+    raise ParameterError(f"departure: the file holds no theory with closure {closure!r} "
+                         "(sweep with compute.closures)")
+
+
+def plot_departure_map(ds, x: str, y: str, closure: str = "gaussian", *, select=None,
+                       title: str | None = None) -> Figure:
+    """Heat map of DSMC - theory (``closure``) over the axes ``x`` and ``y``, the value
+    written in each cell; cells without DSMC are left blank."""
+    if y is None:
+        raise ParameterError("hue: a departure map needs a second axis (--hue)")
+    sub, fixed = select_values(ds, x, y, select)
+    if "dsmc_temperature_ratio" not in sub:
+        raise ParameterError("results: the file holds no DSMC temperature ratios")
+    name = _theory_variable(sub, closure)
+    diff = (sub["dsmc_temperature_ratio"] - sub[name]).transpose(y, x)
+    done = sub["dsmc_done"].transpose(y, x).values.astype(bool)
+    values = np.where(done, diff.values.astype(float), np.nan)
+    fig = Figure(figsize=(5.2, 3.9), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    finite = values[np.isfinite(values)]
+    span = float(np.max(np.abs(finite))) if finite.size else 1.0
+    image = ax.imshow(values, origin="lower", aspect="auto", cmap="RdBu_r",
+                      vmin=-span, vmax=span)
+    for (i, j), v in np.ndenumerate(values):
+        if np.isfinite(v):
+            ax.text(j, i, f"{v:+.4f}", ha="center", va="center", fontsize=7)
+    ax.set_xticks(np.arange(values.shape[1]), [_fmt(v) for v in sub[x].values])
+    ax.set_yticks(np.arange(values.shape[0]), [_fmt(v) for v in sub[y].values])
+    ax.set_xlabel(LABELS.get(x, x))
+    ax.set_ylabel(LABELS.get(y, y))
+    fig.colorbar(image, ax=ax, label=f"DSMC - theory ({closure})")
+    _set_title(ax, ds, fixed, title)
+    return fig
+
+
+def save_sweep_plot(ds, out, x: str, hue: str | None = None, *, departure: str | None = None,
+                    **kwargs) -> Path:
+    """Draw with :func:`plot_sweep` (or, with ``departure`` = a closure name,
+    :func:`plot_departure_map` over ``x`` and ``hue``) and write ``out`` (.png at
+    150 dpi, .pdf or .svg)."""
     from granmix.atomic import check_writable
 
     figure_suffix(out)  # refuse a bad name or an unwritable target before drawing
     check_writable(out, param="out")
-    return write_figure(plot_sweep(ds, x, hue, **kwargs), out)
+    if departure is not None:
+        kwargs.pop("logx", None)
+        fig = plot_departure_map(ds, x, hue, departure, **kwargs)
+    else:
+        fig = plot_sweep(ds, x, hue, **kwargs)
+    return write_figure(fig, out)
 
 
 def figure_suffix(out, option: str = "out") -> str:
