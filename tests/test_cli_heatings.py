@@ -55,12 +55,12 @@ def test_energy_input_of_white_noise_gives_white_noise(capsys):
     (["--power", "1", "2"], "Error: power: --power goes with --heating energy-input"),
 ])
 def test_power_errors_are_one_line(capsys, args, message):
-    code, _, err = run(["ratio", "--mass", "1", "2", *args], capsys)
+    code, _, err = run(["ratio", "--mass", "1", "2", "--alpha", "0.9", *args], capsys)
     assert code == 2 and err.startswith(message) and err.count("\n") == 1, err
 
 
 def test_dsmc_refuses_a_heating_it_does_not_simulate(capsys):
-    code, _, err = run(["dsmc", "--heating", "gaussian-thermostat", "--particles", "200",
+    code, _, err = run(["dsmc", "--alpha", "0.9", "--heating", "gaussian-thermostat", "--particles", "200",
                         "--collisions", "1", "-q"], capsys)
     assert code == 2 and err.startswith("Error: heating: DSMC supports") and err.count("\n") == 1
 
@@ -88,7 +88,7 @@ def test_dsmc_json_has_the_theory_and_z_scores(capsys):
 def test_dsmc_text_output_and_velocity_plot(capsys, tmp_path):
     png = tmp_path / "v.png"
     code, out, err = run(["dsmc", "--mass", "1", "2", "--alpha", "0.9", "--particles", "2000",
-                          "--collisions", "20", "--burn-in", "5", "--plot", str(png)], capsys)
+                          "--collisions", "20", "--burn-in", "30", "--plot", str(png)], capsys)
     assert code == 0, err
     assert "theory" in out and "z = " in out
     assert png.read_bytes().startswith(b"\x89PNG")
@@ -113,7 +113,7 @@ def test_dsmc_free_cooling_rate_against_the_theory(capsys):
 
 
 def test_dsmc_elastic_bath_against_the_theory(capsys):
-    code, out, err = run(["dsmc", "--mass", "1", "2", "--alpha", "11=0.8", "--heating",
+    code, out, err = run(["dsmc", "--mass", "1", "2", "--alpha", "1", "11=0.8", "--heating",
                           "elastic-bath", "--particles", "2000", "--collisions", "10",
                           "--burn-in", "2", "-q", "--json", "--no-series"], capsys)
     assert code == 0, err
@@ -123,7 +123,7 @@ def test_dsmc_elastic_bath_against_the_theory(capsys):
 
 
 def test_dsmc_plot_name_is_checked_before_running(capsys):
-    code, _, err = run(["dsmc", "--plot", "v.gif"], capsys)
+    code, _, err = run(["dsmc", "--alpha", "0.9", "--plot", "v.gif"], capsys)
     assert code == 2 and err.startswith("Error: plot: v.gif: give a .png, .pdf or .svg")
 
 

@@ -287,8 +287,9 @@ def test_white_noise_step_averages_follow_a_relaxation():
     mixture (negligible noise) the records of 2-collision steps equal the
     averages over the same intervals of a 0.05-collision-step run.  Measured:
     0.012 at most (the two runs' noise); with the integral's weights reversed
-    0.070."""
-    mix = Mixture.binary(3.0, 1.5, 1.0, 1.0, dim=3)
+    0.070.  (alpha = 1 - 1e-6: an elastic mixture has no steady state, which
+    DSMC refuses; this one relaxes as an elastic one over the run.)"""
+    mix = Mixture.binary(3.0, 1.5, 1.0, 1 - 1e-6, dim=3)
     kw = dict(particles=20000, collisions=12, burn_in=0, seed=4,
               initial_temperatures=[0.4, 1.6])
     fine = simulate(mix, WhiteNoise(1e-9), step=0.05, samples=0.05, **kw)
