@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from granmix import ElasticBath, FreeCooling, Mixture, WhiteNoise
+from granmix.errors import RecordWarning
 from granmix.figures.model import Case
 from granmix.figures.points import DSMCSettings, compute_points, point_key, point_seed
 from granmix.figures.table import read_csv
@@ -290,7 +291,7 @@ def test_cache_entries_are_keyed_by_parameters_seed_and_version(tmp_path):
     assert point_seed(case, 2002) != point_seed(CASES[1], 2002)
     compute_points([case], TINY, cache_dir=tmp_path, point_function=_fake_point)
     (entry,) = _cache_files(tmp_path)
-    data = json.loads(entry.read_text())
+    data = json.loads(entry.read_text())["body"]  # a checksummed record
     assert data["key"] == key == entry.stem
     assert data["case"] == case.as_dict() and data["seed"] == seed
 
@@ -299,9 +300,12 @@ def test_corrupt_cache_entry_is_recomputed(tmp_path):
     compute_points(CASES[:1], TINY, cache_dir=tmp_path, point_function=_fake_point)
     (entry,) = _cache_files(tmp_path)
     entry.write_text("{not json")
-    results = compute_points(CASES[:1], TINY, cache_dir=tmp_path, point_function=_fake_point)
+    with pytest.warns(RecordWarning, match="not valid JSON"):
+        results = compute_points(CASES[:1], TINY, cache_dir=tmp_path,
+                                 point_function=_fake_point)
     assert not results[CASES[0]].cached
-    assert json.loads(entry.read_text())["result"]["temperature_ratio"] == CASES[0].theory()
+    assert (json.loads(entry.read_text())["body"]["result"]["temperature_ratio"]
+            == CASES[0].theory())
 
 
 # ---------------------------------------------------------------- agreement rule

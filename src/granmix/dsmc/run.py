@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import fcntl
 import logging
 import math
@@ -303,7 +304,9 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
         Bad input, a run that cannot fit in the available memory, a checkpoint
         that cannot or may not be written (checked before computing).
     NoSteadyStateError
-        The theory proves there is no steady state (nothing dissipates).
+        The theory proves there is no steady state (nothing dissipates) and no
+        ``initial_temperatures`` are given.  With them the run is a transient:
+        it runs, with ``success`` False and the reason in ``message``.
 
     A checkpoint write that fails during the run (disk full) is a message, not
     an error: the run goes on and its result is returned.
@@ -332,7 +335,9 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
                    samples=float(samples), seed=seed, replica=k, initial_temperatures=init,
                    kick=kick)
             for k in range(workers)]
-    _check_steady_state(mixture, heating)
+    no_steady = _no_steady_state(mixture, heating)
+    if no_steady and initial_temperatures is None:
+        raise NoSteadyStateError("alpha", no_steady)
     _check_memory(mixture, particles, float(collisions) / workers, burn, float(step),
                   float(samples), workers)
     Replica(cfgs[0])  # validate everything here, before any process starts
@@ -381,24 +386,28 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
         for lock in locks:
             lock.close()
     elapsed = time.perf_counter() - t_start
-    return _combine(mixture, heating, summaries, cfgs[0], seed, particles, workers,
-                    extra + list(all_messages), any_resumed, elapsed)
+    result = _combine(mixture, heating, summaries, cfgs[0], seed, particles, workers,
+                      extra + list(all_messages), any_resumed, elapsed)
+    if no_steady:  # a transient from the given temperatures, never a steady state
+        result = dataclasses.replace(result, success=False, message=no_steady,
+                                     messages=result.messages + (no_steady,))
+    return result
 
 
-def _check_steady_state(mixture, heating):
-    """Refuse a run where the theory proves there is no steady state to measure."""
+def _no_steady_state(mixture, heating) -> str:
+    """Why the theory proves there is no steady state to measure ("" where there may be)."""
     if heating is None:
-        return
+        return ""
     from granmix.theory import steady_state
 
     try:
         res = steady_state(mixture, heating)
     except (ValueError, ArithmeticError):
-        return
+        return ""
     if not bool(np.all(res.success)) and "nothing dissipates" in str(res.message):
-        raise NoSteadyStateError("alpha", f"{res.message}: every pair that collides is "
-                                          "elastic, so DSMC would only heat up; nothing to "
-                                          "measure")
+        return (f"{res.message}: every pair that collides is elastic, so the temperatures "
+                "only grow; there is no steady state to measure")
+    return ""
 
 
 #: bytes per particle and per dimension of the engine's arrays (velocities, the
