@@ -20,8 +20,9 @@ not in the table, and an empty cell, take the command's option (``--mass``,
 
 Refused with the line number, exit status 2: a row with fewer or more cells
 than the header, a cell that is not a number, a duplicated or unknown
-column, a row the mixture or heating refuses.  A row with no steady state is written with NaN results,
-``success`` false and the reason in ``message``; the command then exits 1.
+column, a row the mixture or heating refuses.  A row with no steady state is
+written with NaN results, ``success`` false and the reason in ``message``; the
+command then exits 1.
 
 Output columns: the input columns, then :func:`result_columns` (every
 temperature ``T<i>``, ``temperature_ratio`` = T1/T2, ``ratio<ij>`` = T_i/T_j
@@ -241,7 +242,8 @@ def _inputs(header, frame, defaults, n):
         out = np.empty((rows, n))
         for i in range(n):
             name = f"{prefix}{i + 1}"
-            column = frame[name].to_numpy(dtype=float, copy=True) if name in frame else np.full(rows, np.nan)
+            column = (frame[name].to_numpy(dtype=float, copy=True) if name in frame
+                      else np.full(rows, np.nan))
             empty = np.isnan(column)
             if empty.any():
                 if default is None:
