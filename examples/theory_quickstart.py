@@ -27,7 +27,8 @@ dense = Mixture.create(mass=[1, 2, 4], diameter=[1, 1.2, 1.5], density=[1, 1, 1]
 print("dense, 3 species:", steady_state(dense, WhiteNoise()).temperatures)
 
 # 4. The elastic bath of Biben, Martin and Piasecki (alpha22 = alpha12 = 1)
-bath = Mixture.binary(mass_ratio=2.0, density_ratio=2.0, restitution={"11": 0.5})
+bath = Mixture.binary(mass_ratio=2.0, density_ratio=2.0,
+                      restitution={"11": 0.5, "22": 1.0, "12": 1.0})
 print("elastic bath gamma:", steady_state(bath, ElasticBath()).temperature_ratio)
 
 # 5. A transient: relaxation from unequal temperatures to the white-noise steady state

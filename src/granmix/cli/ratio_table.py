@@ -454,8 +454,13 @@ def _dump(table, fh, as_json):
     csv.writer(fh, lineterminator="\n").writerow(list(table.columns))
     arrays = {}
     for name in table.columns:
-        values = table[name].to_numpy()
-        arrays[name] = pa.array(values, type=pa.string() if values.dtype == object else None)
+        column = table[name]
+        if getattr(column.dtype, "kind", "O") not in "biuf":
+            # text (object or pandas string dtype): an empty cell (NaN) is written empty
+            arrays[name] = pa.array(column.where(column.notna(), "").astype(str),
+                                    type=pa.string())
+        else:
+            arrays[name] = pa.array(column.to_numpy())
     fh.flush()
     raw = fh.buffer if hasattr(fh, "buffer") else None
     data = pa.table(arrays)
