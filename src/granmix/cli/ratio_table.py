@@ -143,12 +143,19 @@ def read_table(path):
     names = header + ["__extra__"]
     numeric = [h for h in header if POINT_COLUMNS.get(h, PointColumn(float, "")).kind is not str]
     try:
-        frame = pd.read_csv(path, header=None, skiprows=1, names=names, encoding="utf-8",
-                            dtype={h: (str if h not in numeric else "float64") for h in names
-                                   if h != "__extra__"} | {"__extra__": str},
-                            keep_default_na=False, na_values={h: [""] for h in names},
-                            skip_blank_lines=False, skipinitialspace=True, engine="c",
-                            index_col=False)
+        # in chunks: the parser's buffers stay small whatever the table's length
+        chunks = pd.read_csv(path, header=None, skiprows=1, names=names, encoding="utf-8",
+                             dtype={h: (str if h not in numeric else "float64") for h in names
+                                    if h != "__extra__"} | {"__extra__": str},
+                             keep_default_na=False, na_values={h: [""] for h in names},
+                             skip_blank_lines=False, skipinitialspace=True, engine="c",
+                             index_col=False, chunksize=CHUNK_ROWS)
+        with chunks:
+            parts = list(chunks)
+        frame = (pd.concat(parts, ignore_index=True) if len(parts) > 1 else parts[0]
+                 if parts else pd.DataFrame({h: pd.Series(dtype=str if h not in numeric
+                                                          else float) for h in names}))
+        del parts
     except (ValueError, pd.errors.ParserError) as exc:
         # a cell is not a number or a row has two or more cells too many: find it
         raise ParameterError("table", _locate(path, header, exc)) from None
@@ -277,8 +284,9 @@ def _inputs(header, frame, defaults, n):
 
 
 def _point_values(frame, defaults, path):
-    """Per-point columns as arrays (the option's value where the table has no column)."""
-    rows = len(frame)
+    """Per-point columns: an array per column of the table, the option's value otherwise."""
+    import pandas as pd
+
     out = {}
     for name, col in POINT_COLUMNS.items():
         if name in frame:
@@ -293,11 +301,13 @@ def _point_values(frame, defaults, path):
                     k = int(np.argmax(bad))
                     raise ParameterError("table", f"{path} line {frame['line'].iloc[k]}: "
                                                   f"{name}: {values[k]!r} is not an integer")
-        else:
-            values = np.full(rows, defaults.get(col.option), dtype=object)
+        else:  # the same on every row: one value, not an array
+            values = defaults.get(col.option)
         out[name] = values
     for name, choices in (("heating", HEATING_CHOICES), ("chi", CHI_CHOICES)):
-        bad = ~np.isin(out[name].astype(str), choices)
+        if name not in frame:
+            continue
+        bad = ~pd.Series(out[name]).isin(choices).to_numpy()
         if bad.any():
             k = int(np.argmax(bad))
             raise ParameterError("table", f"{path} line {frame['line'].iloc[k]}: {name}: "
@@ -311,7 +321,7 @@ def _group_keys(points, rows, present):
     import pandas as pd
 
     if not present:
-        key = tuple(None if _isnan(points[c][0]) else points[c][0] for c in _GROUP_BY)
+        key = tuple(None if _isnan(points[c]) else points[c] for c in _GROUP_BY)
         return {key: np.arange(rows)}
     frame = pd.DataFrame({c: pd.array(points[c], dtype=object) for c in present})
     groups = frame.groupby(list(present), dropna=False, sort=False).indices
@@ -319,7 +329,7 @@ def _group_keys(points, rows, present):
     for key, idx in groups.items():
         key = key if isinstance(key, tuple) else (key,)
         values = dict(zip(present, key))
-        full = tuple(values[c] if c in values else points[c][idx[0]] for c in _GROUP_BY)
+        full = tuple(values[c] if c in values else points[c] for c in _GROUP_BY)
         out[tuple(None if _isnan(v) else v for v in full)] = idx
     return out
 
@@ -403,11 +413,12 @@ def run_table(path, out, as_json, defaults, *, force=False) -> bool:
                 results[name][index] = get(res)
             success[index] = res.success
             message[index] = res.message
-    table = frame[header].copy()
-    for name, _ in columns:
-        table[name] = results[name]
+    del arrays  # the solver's inputs are not needed for writing
+    # the output's columns by reference (no copy of the table): inputs, results, verdict
+    table = {h: frame[h] for h in header}
+    table.update(results)
     table["success"] = success
-    table["message"] = message
+    table["message"] = pd.Series(message, dtype=object)
     _write(table, out, as_json, force)
     return bool(success.all())
 
@@ -443,7 +454,9 @@ def _dump(table, fh, as_json):
     if as_json:
         import json
 
-        for record in table.to_dict("records"):
+        import pandas as pd
+
+        for record in pd.DataFrame(table).to_dict("records"):
             fh.write(json.dumps({k: _plain(v) for k, v in record.items()}) + "\n")
         return
     # the header by the csv module, the rows by Arrow's C++ writer: shortest round-trip
@@ -451,10 +464,12 @@ def _dump(table, fh, as_json):
     import pyarrow as pa
     import pyarrow.csv as pacsv
 
-    csv.writer(fh, lineterminator="\n").writerow(list(table.columns))
+    import pandas as pd
+
+    csv.writer(fh, lineterminator="\n").writerow(list(table))
     arrays = {}
-    for name in table.columns:
-        column = table[name]
+    for name, column in table.items():
+        column = column if isinstance(column, pd.Series) else pd.Series(column, copy=False)
         if getattr(column.dtype, "kind", "O") not in "biuf":
             # text (object or pandas string dtype): an empty cell (NaN) is written empty
             arrays[name] = pa.array(column.where(column.notna(), "").astype(str),
