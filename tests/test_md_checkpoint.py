@@ -101,26 +101,34 @@ def test_bad_and_foreign_checkpoints_are_refused(tmp_path):
                  checkpoint=other, resume=True)
 
 
-def _granmix(*args, timeout=180):
-    return subprocess.run([sys.executable, "-m", "granmix", *args], capture_output=True,
-                          text=True, timeout=timeout)
-
-
-def test_md_command_json_keys_and_workers(tmp_path):
-    ckpt = tmp_path / "w.ckpt"
-    proc = _granmix("md", "--mass", "1", "2", "--alpha", "0.9", "--packing", "0.2",
-                    "--particles", "800", "--collisions", "20", "--burn-in", "2",
-                    "--workers", "2", "--checkpoint", str(ckpt), "--json", "--quiet",
-                    "--no-series")
-    assert proc.returncode == 0, proc.stderr
-    out = json.loads(proc.stdout)
+def test_md_command_json_keys(capsys):
+    from granmix.cli import main
+    with pytest.raises(SystemExit) as exc:
+        main(["md", "--mass", "1", "2", "--alpha", "0.9", "--packing", "0.2", "--particles",
+              "800", "--collisions", "20", "--burn-in", "2", "--json", "--quiet",
+              "--no-series"])
+    assert exc.value.code == 0
+    out = json.loads(capsys.readouterr().out)
     for key in ("temperature_ratio", "temperature_ratio_err", "temperatures", "a2",
                 "collisions", "collisions_per_second", "pressure", "chi_measured",
                 "homogeneous", "packing", "tc_collisions"):
         assert key in out
-    assert out["replicas"] == 2 and out["homogeneous"] is True
-    assert (tmp_path / "w.ckpt.r0").exists() and (tmp_path / "w.ckpt.r1").exists()
+    assert out["homogeneous"] is True and "gr" not in out
     assert 0.8 < out["temperature_ratio"] < 1.0
+
+
+def test_workers_write_one_checkpoint_per_replica(tmp_path):
+    ckpt = tmp_path / "w.ckpt"
+    kw = dict(particles=500, collisions=10, burn_in=1, seed=1, workers=2, checkpoint=ckpt)
+    a = simulate(MIX, WhiteNoise(), **kw)
+    assert a.replicas == 2
+    assert (tmp_path / "w.ckpt.r0").exists() and (tmp_path / "w.ckpt.r1").exists()
+    # replica 1 alone (its own seed stream) is the second half of the pair
+    one = Replica(Config(mixture=MIX, heating=WhiteNoise(), particles=500, collisions=5.0,
+                         burn_in=1.0, step=1.0, samples=1.0, seed=1, replica=1))
+    blob = (tmp_path / "w.ckpt.r1").read_bytes()
+    one.load_bytes(blob)
+    assert one.done
 
 
 @pytest.mark.parametrize("args, name", [

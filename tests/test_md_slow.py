@@ -24,12 +24,14 @@ def test_compressibility_carnahan_starling_half_percent(phi):
     assert res.min_gap > -1e-9
 
 
-@pytest.mark.parametrize("phi", [0.3, 0.5, 0.6])
-def test_2d_henderson(phi):
+@pytest.mark.parametrize("phi,tol", [(0.3, 0.005), (0.5, 0.01), (0.6, 0.015)])
+def test_2d_henderson(phi, tol):
+    # Henderson's equation of state is itself approximate near freezing (about
+    # 1 % low at 0.6 in the measured runs, docs/md.md)
     mix = Mixture.create([1.0], [1.0], [1.0], 1.0, dim=2, packing=phi)
     res = simulate(mix, None, particles=10000, collisions=200, burn_in=30, seed=12)
     z_h = 1 + 2 * phi * float(henderson(phi))
-    assert abs(res.compressibility / z_h - 1) < 0.01
+    assert abs(res.compressibility / z_h - 1) < tol
 
 
 @pytest.mark.parametrize("heating", [WhiteNoise(), FreeCooling()])
@@ -47,7 +49,7 @@ def test_dilute_limit_gamma_and_a2_agree_with_dsmc(heating):
 
 def test_white_noise_kick_rate_effect_is_small():
     # Poisson kicks at 0.25 and 4 per collision: the same FT_i; gamma differs
-    # by less than 1 % (docs/md.md gives the measured numbers)
+    # by less than 1 %, a2 falls as 1/kicks (docs/md.md gives the measured numbers)
     mix = Mixture.binary(2.0, 1.0, 1.0, 0.7, dim=3, packing=0.1)
     a = simulate(mix, WhiteNoise(), particles=4000, collisions=300, burn_in=30, seed=14,
                  kicks=0.25)
@@ -55,6 +57,7 @@ def test_white_noise_kick_rate_effect_is_small():
                  kicks=4.0)
     err = math.hypot(a.temperature_ratio_err, b.temperature_ratio_err)
     assert abs(a.temperature_ratio - b.temperature_ratio) < max(3 * err, 0.01)
+    assert np.all(a.a2 > b.a2 + 3 * np.hypot(a.a2_err, b.a2_err))
 
 
 def test_free_cooling_large_box_is_flagged_inhomogeneous():

@@ -67,8 +67,9 @@ def _run(dim, mass, diameter, density, alpha, chi, packing, heating, noise, temp
 _extra = [
     click.Option(["--step"], type=float, default=1.0, show_default=True,
                  help="Collisions per particle between two records."),
-    click.Option(["--kicks"], type=float, default=1.0, show_default=True,
-                 help="White noise: Poisson kicks per particle per collision of a particle."),
+    click.Option(["--kicks"], type=float, default=None,
+                 help="White noise: Poisson kicks per particle per collision of a particle "
+                      "(default 8(1-alpha^2), alpha the smallest, within [1, 8])."),
     click.Option(["--tc"], type=float, default=1e-5, show_default=True,
                  help="TC rule: a particle colliding again within tc mean free times "
                       "collides elastically."),

@@ -12,7 +12,8 @@ no formula for chi_ij.  See docs/md.md.
 """
 
 from granmix.md.engine import Config, Replica
-from granmix.md.run import DEFAULT_BURN_IN, DEFAULT_STEP, HOMOGENEITY_LIMIT, MDResult, simulate
+from granmix.md.run import (DEFAULT_BURN_IN, DEFAULT_STEP, HOMOGENEITY_LIMIT, MDResult,
+                            default_kicks, simulate)
 
 __all__ = ["simulate", "MDResult", "Config", "Replica", "DEFAULT_BURN_IN", "DEFAULT_STEP",
-           "HOMOGENEITY_LIMIT"]
+           "HOMOGENEITY_LIMIT", "default_kicks"]

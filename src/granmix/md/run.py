@@ -20,12 +20,23 @@ from granmix.md import kernels as K
 from granmix.md.engine import GR_BINS, GR_WIDTH, Config, Replica, enskog_pair_rates
 from granmix.mixture import Mixture, ParameterError, sphere_volume
 
-__all__ = ["simulate", "MDResult", "DEFAULT_BURN_IN", "DEFAULT_STEP", "HOMOGENEITY_LIMIT"]
+__all__ = ["simulate", "MDResult", "DEFAULT_BURN_IN", "DEFAULT_STEP", "HOMOGENEITY_LIMIT",
+           "KICKS_PER_LOSS", "default_kicks"]
 
 #: collisions per particle discarded first when ``burn_in=None`` (the lattice melts)
 DEFAULT_BURN_IN = 50.0
 #: collisions per particle between two records
 DEFAULT_STEP = 1.0
+#: white noise: default Poisson kicks per collision of a particle,
+#: KICKS_PER_LOSS (1 - alpha^2) for the smallest alpha, within [1, 8]: the
+#: a2 bias of finite-rate kicks goes as (1 - alpha^2)/kicks (docs/md.md)
+KICKS_PER_LOSS = 8.0
+
+
+def default_kicks(mixture: Mixture) -> float:
+    """The ``kicks`` that :func:`simulate` takes when none is given."""
+    loss = float(np.max(1.0 - np.asarray(mixture.restitution, dtype=float) ** 2))
+    return min(8.0, max(1.0, KICKS_PER_LOSS * loss))
 #: a homogeneity index (coarse-grained flow energy over equipartition, or
 #: cell-count variance over mean) above this over the last half of the
 #: production marks the state inhomogeneous
@@ -131,7 +142,7 @@ def simulate(mixture: Mixture, heating, *, particles: int = 4000, collisions: fl
              burn_in: float | None = None, seed: int = 1, workers: int = 1,
              checkpoint=None, checkpoint_interval: float = 10.0, resume: bool = False,
              progress: bool = False, samples: float = 1.0, step: float | None = None,
-             initial_temperatures=None, kicks: float = 1.0, tc: float = 1e-5,
+             initial_temperatures=None, kicks: float | None = None, tc: float = 1e-5,
              recenter: float = 10.0) -> MDResult:
     """Event-driven molecular dynamics of ``mixture`` (its packing fraction, in
     a cubic periodic box) under ``heating``.
@@ -151,7 +162,9 @@ def simulate(mixture: Mixture, heating, *, particles: int = 4000, collisions: fl
     kicks : white noise: Poisson kicks per particle per collision of a
         particle (rate kicks x nu_E, nu_E the Enskog collision frequency at
         the starting temperatures); each kick adds a Gaussian of variance
-        xi0^2 / rate per component, so FT_i = m_i xi0^2 exactly.
+        xi0^2 / rate per component, so FT_i = m_i xi0^2 exactly.  None:
+        ``default_kicks``, 8 (1 - alpha_min^2) within [1, 8] (finite-rate
+        kicks raise a2 by about 0.1 (1 - alpha^2)/kicks; gamma is insensitive).
     tc : TC rule (Luding-McNamara): a collision of a particle that collided
         less than tc / nu_E ago is elastic (counted in ``tc_collisions``).
     recenter : white noise: collisions per particle between two removals of
@@ -169,6 +182,8 @@ def simulate(mixture: Mixture, heating, *, particles: int = 4000, collisions: fl
     _check_number("samples", samples, 0, allow_equal=False)
     step = DEFAULT_STEP if step is None else step
     _check_number("step", step, 0, allow_equal=False)
+    if kicks is None:
+        kicks = default_kicks(mixture)
     for name, val in (("kicks", kicks), ("tc", tc), ("recenter", recenter)):
         _check_number(name, val, 0, allow_equal=False)
     particles, seed, workers = int(particles), int(seed), int(workers)
