@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from granmix import Mixture, ParameterError, WhiteNoise
-from granmix.md import Config, Replica, simulate
+from granmix.md import Config, Replica, default_kicks, simulate
 
 MIX = Mixture.binary(2.0, 0.8, 1.0, 0.8, dim=3, packing=0.25)
 RUN = dict(particles=1000, collisions=100, burn_in=5, seed=7)
@@ -125,7 +125,8 @@ def test_workers_write_one_checkpoint_per_replica(tmp_path):
     assert (tmp_path / "w.ckpt.r0").exists() and (tmp_path / "w.ckpt.r1").exists()
     # replica 1 alone (its own seed stream) is the second half of the pair
     one = Replica(Config(mixture=MIX, heating=WhiteNoise(), particles=500, collisions=5.0,
-                         burn_in=1.0, step=1.0, samples=1.0, seed=1, replica=1))
+                         burn_in=1.0, step=1.0, samples=1.0, seed=1, replica=1,
+                         kicks=default_kicks(MIX)))
     blob = (tmp_path / "w.ckpt.r1").read_bytes()
     one.load_bytes(blob)
     assert one.done
