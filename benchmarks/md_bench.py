@@ -4,7 +4,8 @@ Configurations (those of the issue and of FSmallenburg/EDMD's paper):
 3D elastic one-species spheres at 10,976 and 108,000 particles, packing
 0.1, 0.3, 0.45; a binary mixture (diameter ratio 0.6, half and half) at 0.3
 and 0.45 (10,976 particles); the same binary mixture inelastic (alpha 0.9)
-under white noise, printed as a ratio to its elastic run; the cost per
+under white noise (the default kick rate, 1.5 kicks per collision at
+alpha = 0.9), printed as a ratio to its elastic run; the cost per
 collision from 1e4 to 1e6 particles (packing 0.3); the bytes of state per
 particle.  Each run starts from the lattice, melts for a few collisions per
 particle (not timed), then times a fixed number of collisions in one kernel
@@ -31,6 +32,7 @@ import time
 import numpy as np
 
 from granmix import Mixture, WhiteNoise
+from granmix.md import default_kicks
 from granmix.md.engine import Config, Replica
 
 MELT = 5.0  # collisions per particle before timing
@@ -43,7 +45,8 @@ def build(particles, packing, ratio=1.0, alpha=1.0, heating=None, seed=1, collis
         mix = Mixture.create([1.0, ratio ** 3], [1.0, ratio], [1.0, 1.0], alpha, dim=3,
                              packing=packing)
     cfg = Config(mixture=mix, heating=heating, particles=particles, collisions=collisions,
-                 burn_in=MELT, step=collisions, samples=collisions, seed=seed, replica=0)
+                 burn_in=MELT, step=collisions, samples=collisions, seed=seed, replica=0,
+                 kicks=default_kicks(mix))
     rep = Replica(cfg)
     rep.advance(rep.n_burn)  # melt the lattice
     return rep

@@ -212,11 +212,9 @@ class Replica:
             raise ParameterError(
                 f"packing: EDMD needs a packing fraction in (0, {MAX_PACKING[d]}] in {d}D, "
                 f"got {phi:.6g} (give --packing)")
-        for name, val, lo in (("kicks", cfg.kicks, 0.0), ("tc", cfg.tc, -1e-300),
-                              ("recenter", cfg.recenter, 0.0)):
-            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > lo):
-                raise ParameterError(f"{name}: must be a finite number > {max(lo, 0)}, "
-                                     f"got {val!r}")
+        for name, val in (("kicks", cfg.kicks), ("tc", cfg.tc), ("recenter", cfg.recenter)):
+            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
+                raise ParameterError(f"{name}: must be a finite number > 0, got {val!r}")
         self.counts_per_species = counts = split_particles(mix.number_fraction, cfg.particles)
         if np.any(counts < 2):
             raise ParameterError(
