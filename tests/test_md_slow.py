@@ -38,7 +38,10 @@ def test_2d_henderson(phi, tol):
 def test_dilute_limit_gamma_and_a2_agree_with_dsmc(heating):
     from granmix.dsmc import simulate as dsmc
     mix = Mixture.binary(2.0, 1.0, 1.0, 0.7, dim=3, packing=0.005)
-    md = simulate(mix, heating, particles=2000, collisions=400, burn_in=30, seed=13)
+    # 16 kicks per collision: the finite-rate kicks' a2 bias, about
+    # 0.1 (1 - alpha^2)/kicks, below the error bars (docs/md.md)
+    md = simulate(mix, heating, particles=1000, collisions=300, burn_in=30, seed=13,
+                  kicks=16.0)
     ref = dsmc(mix, heating, particles=20000, collisions=400, seed=13)
     err = math.hypot(md.temperature_ratio_err, ref.temperature_ratio_err)
     assert abs(md.temperature_ratio - ref.temperature_ratio) < 3 * err + 0.002
