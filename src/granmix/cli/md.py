@@ -30,6 +30,7 @@ def _run(dim, mass, diameter, density, alpha, chi, packing, heating, noise, temp
     the pressure from the collisional virial, g_ij(r) near contact and a
     homogeneity check.  Example:
 
+    \b
       granmix md --dim 3 --mass 1 2 --alpha 0.9 --packing 0.2 \\
           --heating white-noise --particles 4000 --collisions 200 --json
     """
