@@ -19,14 +19,14 @@ def no_dask(monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)
 
 
-def test_missing_dask_is_one_clear_line(no_dask, capsys):
+def test_missing_dask_is_one_clear_line(no_dask, capsys, tmp_path):
     from granmix.cli import main
     from granmix.sweep.executors import make_executor
 
     with pytest.raises(ParameterError, match=r"granmix\[dask\]"):
         make_executor(scheduler="tcp://127.0.0.1:1")
     with pytest.raises(SystemExit) as info:
-        main(["sweep", "examples/sweep-mass-alpha.toml", "--out", "/nonexistent/x.nc",
+        main(["sweep", "examples/sweep-mass-alpha.toml", "--out", str(tmp_path / "x.nc"),
               "--scheduler", "tcp://127.0.0.1:1", "-q", "--no-progress"])
     err = capsys.readouterr().err
     assert info.value.code == 2 and err.count("\n") == 1 and "granmix[dask]" in err

@@ -142,7 +142,7 @@ def test_workers_write_one_checkpoint_per_replica(tmp_path):
 def test_md_bad_input_exits_2_naming_the_parameter(args, name, capsys):
     from granmix.cli import main
     with pytest.raises(SystemExit) as exc:
-        main(["md", "--quiet", *args])
+        main(["md", "--quiet", "--alpha", "0.9", *args])
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert err.startswith(f"Error: {name}:"), err

@@ -16,12 +16,13 @@ import numpy as np
 from granmix.cli.dsmc import dsmc as _dsmc
 from granmix.cli.options import dump_json, heating_from_options, mixture_from_options
 
-_SKIP = ("kick", "step")
+_SKIP = ("kick", "step", "plot")
 
 
 def _run(dim, mass, diameter, density, alpha, chi, packing, heating, noise, temperature, bath,
          tracer, particles, collisions, burn_in, seed, workers, samples, checkpoint,
-         checkpoint_interval, resume, quiet, as_json, series, step, kicks, tc, recenter):
+         checkpoint_interval, resume, force, quiet, as_json, series, step, kicks, tc,
+         recenter):
     """Event-driven molecular dynamics of the inelastic mixture in a periodic box.
 
     The real hard-sphere dynamics at the packing fraction of --packing:
@@ -47,7 +48,7 @@ def _run(dim, mass, diameter, density, alpha, chi, packing, heating, noise, temp
                       burn_in=burn_in, seed=seed, workers=workers, checkpoint=checkpoint,
                       checkpoint_interval=checkpoint_interval, resume=resume,
                       progress=not quiet, samples=samples, step=step, kicks=kicks, tc=tc,
-                      recenter=recenter)
+                      recenter=recenter, force=force)
     if not quiet:
         for msg in result.messages:
             click.echo(msg, err=True)

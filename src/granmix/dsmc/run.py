@@ -586,8 +586,9 @@ class _CheckpointLock:
             self.fh = None
 
 
-def _is_checkpoint_of(path: Path, cfg) -> bool | None:
-    """True: a granmix checkpoint of this run; False: of another run; None: not one."""
+def _is_checkpoint_of(path: Path, cfg, fmt: str | None = None) -> bool | None:
+    """True: a granmix checkpoint (of format ``fmt``, default the DSMC engine's) of this
+    run; False: of another run; None: not one."""
     import json
     import zipfile
 
@@ -598,23 +599,24 @@ def _is_checkpoint_of(path: Path, cfg) -> bool | None:
         return None
     from granmix.dsmc.engine import FORMAT
 
-    if not isinstance(header, dict) or header.get("format") != FORMAT:
+    if not isinstance(header, dict) or header.get("format") != (fmt or FORMAT):
         return None
     return header.get("params") == cfg.digest()
 
 
-def _checkpoint_lock(path: Path, cfg, resume: bool, force: bool) -> _CheckpointLock:
+def _checkpoint_lock(path: Path, cfg, resume: bool, force: bool,
+                     fmt: str | None = None, engine: str = "DSMC") -> _CheckpointLock:
     """Check that the checkpoint can be written (and may be), then lock it."""
     path = Path(path)
     check_writable(path, param="checkpoint")
     lock = _CheckpointLock(path)
     try:
         if path.exists() and not force:
-            mine = _is_checkpoint_of(path, cfg)
+            mine = _is_checkpoint_of(path, cfg, fmt)
             if mine is None and path.stat().st_size > 0:
-                raise OutputError("checkpoint", f"{path} exists and is not a granmix checkpoint; "
-                                                "use --force to replace it, or choose another "
-                                                "file")
+                raise OutputError("checkpoint", f"{path} exists and is not a granmix {engine} "
+                                                "checkpoint; use --force to replace it, or "
+                                                "choose another file")
             if mine is False:
                 raise OutputError("checkpoint", f"{path} holds the checkpoint of a run with other "
                                                 "parameters; use --force to replace it, or "

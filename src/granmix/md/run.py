@@ -14,10 +14,10 @@ import numpy as np
 
 from granmix.dsmc import estimators as E
 from granmix.dsmc.engine import HIST_BINS, HIST_WIDTH
-from granmix.dsmc.run import (DSMCResult, _check_number, _run_parallel, _run_replica,
-                              replica_checkpoint_path)
+from granmix.dsmc.run import (DSMCResult, _check_number, _checkpoint_lock, _run_parallel,
+                              _run_replica, replica_checkpoint_path)
 from granmix.md import kernels as K
-from granmix.md.engine import GR_BINS, GR_WIDTH, Config, Replica, enskog_pair_rates
+from granmix.md.engine import FORMAT, GR_BINS, GR_WIDTH, Config, Replica, enskog_pair_rates
 from granmix.mixture import Mixture, ParameterError, sphere_volume
 
 __all__ = ["simulate", "MDResult", "DEFAULT_BURN_IN", "DEFAULT_STEP", "HOMOGENEITY_LIMIT",
@@ -143,7 +143,7 @@ def simulate(mixture: Mixture, heating, *, particles: int = 4000, collisions: fl
              checkpoint=None, checkpoint_interval: float = 10.0, resume: bool = False,
              progress: bool = False, samples: float = 1.0, step: float | None = None,
              initial_temperatures=None, kicks: float | None = None, tc: float = 1e-5,
-             recenter: float = 10.0) -> MDResult:
+             recenter: float = 10.0, force: bool = False) -> MDResult:
     """Event-driven molecular dynamics of ``mixture`` (its packing fraction, in
     a cubic periodic box) under ``heating``.
 
@@ -198,6 +198,9 @@ def simulate(mixture: Mixture, heating, *, particles: int = 4000, collisions: fl
     Replica(cfgs[0])  # validate everything here, before any process starts
     paths = [None if checkpoint is None else replica_checkpoint_path(checkpoint, k, workers)
              for k in range(workers)]
+    # checked writable, not another run's or a foreign file (unless force), locked
+    locks = [_checkpoint_lock(path, cfg, resume, force, FORMAT, "EDMD")
+             for path, cfg in zip(paths, cfgs) if path is not None]
     bar = None
     if progress and sys.stderr.isatty():
         from tqdm import tqdm
@@ -228,6 +231,8 @@ def simulate(mixture: Mixture, heating, *, particles: int = 4000, collisions: fl
     finally:
         if bar is not None:
             bar.close()
+        for lock in locks:
+            lock.close()
     return _combine(mixture, heating, summaries, cfgs[0], seed, particles, workers,
                     list(messages), resumed)
 
