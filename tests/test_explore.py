@@ -60,6 +60,21 @@ def test_default_axis_follows_the_alpha_given():
     assert point(mass="1", alpha11="0.7").axis == "alpha11"
 
 
+def test_every_heating_of_the_command_line_is_offered():
+    """Energy input m_i xi0^2 is white noise (eq:gamma); the Gaussian thermostat gives
+    the free-cooling ratios; energy input without its values names the power control."""
+    white = compute_curve(point(**ISSUE_QUERY)).temperature_ratio
+    power = compute_curve(point(**{**ISSUE_QUERY, "heating": "energy-input",
+                                   "power": "1,3.6"})).temperature_ratio
+    assert power == pytest.approx(white, rel=1e-12)
+    cooling = compute_curve(point(**{**ISSUE_QUERY, "heating": "free-cooling"}))
+    thermostat = compute_curve(point(**{**ISSUE_QUERY, "heating": "gaussian-thermostat"}))
+    assert thermostat.temperature_ratio == pytest.approx(cooling.temperature_ratio, rel=1e-10)
+    with pytest.raises(FieldError) as info:
+        build_point(parse_state({**ISSUE_QUERY, "heating": "energy-input"}))
+    assert info.value.field == "power"
+
+
 def test_packing_makes_density_a_composition():
     p = point(mass="1,2", density="1,3", packing="0.2", chi="bmcsl")
     assert float(p.mixture.packing) == pytest.approx(0.2, rel=1e-14)

@@ -41,7 +41,7 @@ AXES = {
 QUANTITIES = ("ratio", "each")
 #: the controls an error message can be attached to
 FIELDS = ("dim", "species", "mass", "diameter", "density", "alpha", "chi", "packing", "heating",
-          "noise", "temperature", "bath", "tracer", "closure", "x", "xmin", "xmax", "y",
+          "noise", "temperature", "bath", "tracer", "power", "closure", "x", "xmin", "xmax", "y",
           "ratio", "particles", "collisions", "seed", "dsmc")
 PAIR_AXIS = re.compile(r"^alpha([1-9])([1-9])$")
 
@@ -69,7 +69,7 @@ def field_of(exc: Exception) -> str:
         return exc.field
     head = str(exc).split(":", 1)[0].strip()
     name = re.split(r"[ ,]", head, maxsplit=1)[0]
-    aliases = {"power": "heating", "method": "closure"}
+    aliases = {"method": "closure"}
     name = aliases.get(name, name)
     return name if name in FIELDS else "species"
 
@@ -95,6 +95,7 @@ class State:
     temperature: str = "1"
     bath: str = "2"
     tracer: str = "1"
+    power: str = ""  # energy input: FT_i per species, comma-separated
     closure: str = "gaussian"
     x: str = ""  # empty: alpha, or alpha12 (alpha11 for one species) with alpha per pair
     xmin: str = ""
@@ -208,7 +209,8 @@ def build_point(state: State) -> Point:
         heating = heating_from_options(
             state.heating, parse_number("noise", state.noise or "1"),
             parse_number("temperature", state.temperature or "1"),
-            parse_integer("bath", state.bath or "2"), parse_integer("tracer", state.tracer or "1"), n)
+            parse_integer("bath", state.bath or "2"), parse_integer("tracer", state.tracer or "1"), n,
+            power=_tokens(state.power))
         granmix.theory.steady.check_heating(mixture, heating)
     except FieldError:
         raise

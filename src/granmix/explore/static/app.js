@@ -7,7 +7,7 @@ const $ = (id) => document.getElementById(id);
 const page = Array.from(crypto.getRandomValues(new Uint8Array(8)),
                         (b) => b.toString(16).padStart(2, "0")).join("");
 const FIELDS = ["dim", "species", "mass", "diameter", "density", "alpha", "chi", "packing",
-                "heating", "noise", "temperature", "bath", "tracer", "closure", "x", "xmin",
+                "heating", "noise", "temperature", "bath", "tracer", "power", "closure", "x", "xmin",
                 "xmax", "y", "ratio", "particles", "collisions", "seed", "dsmc"];
 let options = null;
 let requestNumber = 0;
@@ -124,6 +124,7 @@ function queryFromControls() {
   }
   if (h === "elastic-bath") q.set("bath", $("bath").value);
   if (h === "tracer") q.set("tracer", $("tracer").value);
+  if (h === "energy-input") q.set("power", $("power").value.trim());
   if ($("chi").value !== "boltzmann") q.set("chi", $("chi").value);
   if ($("packing").value.trim()) q.set("packing", $("packing").value.trim());
   if ($("closure").value && $("closure").value !== "gaussian") q.set("closure", $("closure").value);
@@ -148,7 +149,7 @@ function controlsFromQuery(q) {
   $("alpha-mode").value = pairKeys.length ? "pairs" : "one";
   if (q.has("alpha")) $("alpha").value = q.get("alpha");
   for (const name of ["heating", "chi", "closure"]) if (q.has(name)) $(name).value = q.get(name);
-  for (const name of ["noise", "temperature", "packing", "xmin", "xmax"]) {
+  for (const name of ["noise", "temperature", "power", "packing", "xmin", "xmax"]) {
     if (q.has(name)) $(name).value = q.get(name);
   }
   speciesDependent();
