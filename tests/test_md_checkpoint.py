@@ -111,10 +111,22 @@ def test_md_command_json_keys(capsys):
     out = json.loads(capsys.readouterr().out)
     for key in ("temperature_ratio", "temperature_ratio_err", "temperatures", "a2",
                 "collisions", "collisions_per_second", "pressure", "chi_measured",
-                "homogeneous", "packing", "tc_collisions"):
+                "homogeneous", "packing", "tc_collisions", "success", "message"):
         assert key in out
+    assert out["success"] is True
     assert out["homogeneous"] is True and "gr" not in out
     assert 0.8 < out["temperature_ratio"] < 1.0
+
+
+def test_a_run_still_drifting_is_no_steady_state():
+    """Started ten times too hot with no burn-in, the temperatures still fall during the
+    production: the same stationarity check as DSMC marks the result."""
+    from granmix.dsmc import DSMCResult
+
+    res = simulate(MIX, WhiteNoise(), particles=600, collisions=12, burn_in=0, seed=2,
+                   initial_temperatures=[15.0, 15.0])
+    assert isinstance(res, DSMCResult)
+    assert not res.success and res.message.startswith("not stationary")
 
 
 def test_workers_write_one_checkpoint_per_replica(tmp_path):

@@ -52,6 +52,8 @@ def _run(dim, mass, diameter, density, alpha, chi, packing, heating, noise, temp
     if not quiet:
         for msg in result.messages:
             click.echo(msg, err=True)
+    elif not result.success:
+        click.echo(result.message, err=True)
     if as_json:
         payload = result.to_dict()
         if not series:
@@ -64,6 +66,8 @@ def _run(dim, mass, diameter, density, alpha, chi, packing, heating, noise, temp
     else:
         click.echo(_readable(mixture, heating, result))
     sys.stdout.flush()
+    if not result.success:  # still drifting at the end: no steady-state value
+        sys.exit(1)
 
 
 _extra = [

@@ -669,6 +669,35 @@ def _run_parallel(cfgs, paths, interval, resume, report_for, factory=Replica,
     return [results[k] for k in range(len(cfgs))], messages, resumed
 
 
+#: the halves of the production may differ by this many standard errors
+STATIONARITY_Z = 5.0
+
+
+def stationarity(batches) -> tuple[bool, str]:
+    """(success, message): whether every replica's production is stationary.
+
+    ``batches`` holds, per replica, the batch means of the species temperatures
+    (batches x N).  The first and second halves of each replica's batches must
+    agree within :data:`STATIONARITY_Z` batch-means standard errors; a run whose
+    temperatures still drift at the end (burn-in too short, or no steady state)
+    is no steady-state value.
+    """
+    for b in batches:
+        h = b.shape[0] // 2
+        if h >= 2:
+            m1, e1 = E.mean_and_error(b[:h])
+            m2, e2 = E.mean_and_error(b[h:2 * h])
+            with np.errstate(invalid="ignore", divide="ignore"):
+                z = np.abs(m1 - m2) / np.hypot(e1, e2)
+            if not np.all(np.isfinite(m1) & np.isfinite(m2)) or np.any(z > STATIONARITY_Z):
+                zmax = float(np.nanmax(z)) if np.any(np.isfinite(z)) else float("inf")
+                return False, ("not stationary: the temperatures still drift at the end (first "
+                               f"and second half of the production differ by {zmax:.1f} "
+                               "standard errors); increase burn_in, or there is no steady "
+                               "state")
+    return True, "stationary: the two halves of the production agree"
+
+
 def _step_lengths(rec_t):
     """Length of each step from the record times (the steps' ends, from t = 0)."""
     return np.diff(np.concatenate([[0.0], rec_t]))
@@ -702,24 +731,9 @@ def _combine(mixture, heating, summaries, cfg, seed, particles, workers, message
         candidates += int(s["tally"][0])
         wall = max(wall, s["wall"])
         cpu += s["cpu"]
-    # burn-in check: the first and second halves of each replica's production
-    # batches must agree within the batch-means errors
-    success, message = True, "stationary: the two halves of the production agree"
-    for b in bT:
-        h = b.shape[0] // 2
-        if h >= 2:
-            m1, e1 = E.mean_and_error(b[:h])
-            m2, e2 = E.mean_and_error(b[h:2 * h])
-            with np.errstate(invalid="ignore", divide="ignore"):
-                z = np.abs(m1 - m2) / np.hypot(e1, e2)
-            if not np.all(np.isfinite(m1) & np.isfinite(m2)) or np.any(z > 5):
-                zmax = float(np.nanmax(z)) if np.any(np.isfinite(z)) else float("inf")
-                message = ("not stationary: the temperatures still drift at the end (first "
-                           f"and second half of the production differ by {zmax:.1f} standard "
-                           "errors); increase burn_in, or there is no steady state")
-                success = False
-                messages = list(messages) + [message]
-                break
+    success, message = stationarity(bT)
+    if not success:
+        messages = list(messages) + [message]
     bT = np.concatenate(bT)
     bq = np.concatenate(bq)
     temps, temps_err = E.mean_and_error(bT)

@@ -8,14 +8,14 @@ import math
 import os
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from granmix.dsmc import estimators as E
 from granmix.dsmc.engine import HIST_BINS, HIST_WIDTH
 from granmix.dsmc.run import (DSMCResult, _check_number, _checkpoint_lock, _run_parallel,
-                              _run_replica, replica_checkpoint_path)
+                              _run_replica, replica_checkpoint_path, stationarity)
 from granmix.md import kernels as K
 from granmix.md.engine import FORMAT, GR_BINS, GR_WIDTH, Config, Replica, enskog_pair_rates
 from granmix.mixture import Mixture, ParameterError, sphere_volume
@@ -43,8 +43,8 @@ def default_kicks(mixture: Mixture) -> float:
 HOMOGENEITY_LIMIT = 3.0
 
 
-@dataclass(frozen=True)
-class MDResult:
+@dataclass(frozen=True, repr=False, kw_only=True)
+class MDResult(DSMCResult):
     """Result of :func:`simulate`: the fields of
     :class:`~granmix.dsmc.DSMCResult` (same names and meaning; ``candidates``
     counts the events popped, ``acceptance`` the fraction that were
@@ -72,35 +72,6 @@ class MDResult:
         samples (>= -1e-9: no overlaps).
     """
 
-    temperature_ratio: float
-    temperature_ratio_err: float
-    temperatures: np.ndarray
-    temperatures_err: np.ndarray
-    a2: np.ndarray
-    a2_err: np.ndarray
-    collisions: np.ndarray
-    collisions_per_particle: float
-    candidates: int
-    acceptance: float
-    wall_seconds: float
-    collisions_per_second: float
-    cpu_seconds: float
-    collisions_per_cpu_second: float
-    seed: int
-    particles: int
-    workers: int
-    replicas: int
-    burn_in: float
-    step: float
-    heating: str
-    dim: int
-    cooling_rate: float
-    cooling_rate_err: float
-    time: np.ndarray
-    temperature_series: np.ndarray
-    histogram_edges: np.ndarray
-    histograms: np.ndarray
-    gaussian: np.ndarray
     packing: float
     pressure: float
     pressure_err: float
@@ -118,11 +89,6 @@ class MDResult:
     tc_collisions: int
     kicks: int
     min_gap: float
-    resumed: bool = False
-    messages: tuple = field(default=())
-
-    to_dict = DSMCResult.to_dict
-    physics = DSMCResult.physics
 
 
 def _summary(rep: Replica) -> dict:
@@ -287,6 +253,9 @@ def _combine(mixture, heating, summaries, cfg, seed, particles, workers, message
         h = len(st["flow"]) // 2
         flows.append(float(np.mean(st["flow"][h:])))
         denss.append(float(np.mean(st["dens"][h:])))
+    success, message = stationarity(bT)
+    if not success:
+        messages = list(messages) + [message]
     bT, bq, bz = np.concatenate(bT), np.concatenate(bq), np.concatenate(bz)
     temps, temps_err = E.mean_and_error(bT)
     a2, a2_err = E.mean_and_error(bq)
@@ -390,4 +359,5 @@ def _combine(mixture, heating, summaries, cfg, seed, particles, workers, message
         chi_enskog=np.full((ns, ns), np.nan) if chi_e is None else np.asarray(chi_e),
         contact_values=contact, gr_edges=edges, gr=gr, homogeneous=homogeneous,
         flow_index=flow, density_index=dens, tc_collisions=tcs, kicks=kicks,
-        min_gap=float(gap), resumed=bool(resumed), messages=tuple(messages))
+        min_gap=float(gap), resumed=bool(resumed), messages=tuple(messages), success=success,
+        message=message)
