@@ -265,6 +265,22 @@ def _check_number(name, value, minimum, integer=False, allow_equal=True):
 
 
 # ------------------------------------------------------------- one replica
+def check_run_arguments(mixture, particles, collisions, burn_in, seed, workers,
+                        checkpoint_interval, samples) -> None:
+    """The run-size arguments every engine's ``simulate`` takes: one line naming the
+    parameter (ParameterError) for a bad one."""
+    if not isinstance(mixture, Mixture):
+        raise ParameterError("mixture: expected a granmix Mixture")
+    _check_number("particles", particles, 2, integer=True)
+    _check_number("collisions", collisions, 0, allow_equal=False)
+    if burn_in is not None:
+        _check_number("burn_in", burn_in, 0)
+    _check_number("seed", seed, 0, integer=True)
+    _check_number("workers", workers, 1, integer=True)
+    _check_number("checkpoint_interval", checkpoint_interval, 0, allow_equal=False)
+    _check_number("samples", samples, 0, allow_equal=False)
+
+
 def _run_replica(cfg: Config, checkpoint, checkpoint_interval, resume, report=None,
                  factory=Replica):
     """Run one replica (``factory(cfg)``, any engine's replica with the same
@@ -414,16 +430,8 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
     A checkpoint write that fails during the run (disk full) is a message, not
     an error: the run goes on and its result is returned.
     """
-    if not isinstance(mixture, Mixture):
-        raise ParameterError("mixture: expected a granmix Mixture")
-    _check_number("particles", particles, 2, integer=True)
-    _check_number("collisions", collisions, 0, allow_equal=False)
-    if burn_in is not None:
-        _check_number("burn_in", burn_in, 0)
-    _check_number("seed", seed, 0, integer=True)
-    _check_number("workers", workers, 1, integer=True)
-    _check_number("checkpoint_interval", checkpoint_interval, 0, allow_equal=False)
-    _check_number("samples", samples, 0, allow_equal=False)
+    check_run_arguments(mixture, particles, collisions, burn_in, seed, workers,
+                        checkpoint_interval, samples)
     if step is None:
         step = default_step(mixture, heating)
     _check_number("step", step, 0, allow_equal=False)

@@ -15,7 +15,8 @@ import numpy as np
 from granmix.dsmc import estimators as E
 from granmix.dsmc.engine import HIST_BINS, HIST_WIDTH
 from granmix.dsmc.run import (DSMCResult, _check_number, _checkpoint_lock, _run_parallel,
-                              _run_replica, replica_checkpoint_path, stationarity)
+                              _run_replica, check_run_arguments, replica_checkpoint_path,
+                              stationarity)
 from granmix.md import kernels as K
 from granmix.md.engine import FORMAT, GR_BINS, GR_WIDTH, Config, Replica, enskog_pair_rates
 from granmix.mixture import Mixture, ParameterError, sphere_volume
@@ -136,16 +137,8 @@ def simulate(mixture: Mixture, heating, *, particles: int = 4000, collisions: fl
     recenter : white noise: collisions per particle between two removals of
         the centre-of-mass velocity (temperatures are always measured about it).
     """
-    if not isinstance(mixture, Mixture):
-        raise ParameterError("mixture: expected a granmix Mixture")
-    _check_number("particles", particles, 2, integer=True)
-    _check_number("collisions", collisions, 0, allow_equal=False)
-    if burn_in is not None:
-        _check_number("burn_in", burn_in, 0)
-    _check_number("seed", seed, 0, integer=True)
-    _check_number("workers", workers, 1, integer=True)
-    _check_number("checkpoint_interval", checkpoint_interval, 0, allow_equal=False)
-    _check_number("samples", samples, 0, allow_equal=False)
+    check_run_arguments(mixture, particles, collisions, burn_in, seed, workers,
+                        checkpoint_interval, samples)
     step = DEFAULT_STEP if step is None else step
     _check_number("step", step, 0, allow_equal=False)
     if kicks is None:
