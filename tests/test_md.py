@@ -147,6 +147,26 @@ def test_bad_input_names_the_parameter(kwargs, name):
         simulate(mix, None, particles=100)
 
 
+def test_simulate_validates_without_building_a_replica(monkeypatch):
+    """simulate checks everything a replica would (the lattice start included)
+    with check_config alone, before any replica or process exists."""
+    import granmix.md._run as run
+
+    def no_replica(*args, **kwargs):
+        raise AssertionError("a replica was built to validate")
+
+    monkeypatch.setattr(run, "Replica", no_replica)
+    mix = Mixture.create([1.0, 8.0], [1.0, 0.5], [1.0, 3.0], 1.0, dim=2, packing=0.7)
+    with pytest.raises(ParameterError, match="^packing: no lattice start"):
+        simulate(mix, None, particles=500)
+    with pytest.raises(ParameterError, match="^initial_temperatures:"):
+        simulate(Mixture.binary(2.0, restitution=0.9, packing=0.1), None, particles=400,
+                 initial_temperatures=[1.0, -1.0])
+    with pytest.raises(AssertionError, match="a replica was built"):  # a valid run gets there
+        simulate(Mixture.binary(2.0, restitution=0.9, packing=0.1), None, particles=400,
+                 collisions=1.0)
+
+
 def test_heating_not_supported_is_refused():
     from granmix.heating import ElasticBath
     mix = Mixture.binary(2.0, restitution=0.9, packing=0.1)

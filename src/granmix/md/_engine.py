@@ -15,6 +15,7 @@ import io
 import json
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -27,7 +28,7 @@ from granmix.heating import FreeCooling, WhiteNoise, md_heatings
 from granmix.md import _kernels as K
 from granmix.mixture import Mixture, ParameterError, close_packing, sphere_volume
 
-__all__ = ["Config", "Replica", "MD_HEATINGS", "heating_mode", "enskog_pair_rates",
+__all__ = ["Config", "Replica", "check_config", "MD_HEATINGS", "heating_mode", "enskog_pair_rates",
            "enskog_chi", "lattice", "GR_BINS", "GR_WIDTH", "MAX_PACKING", "record_columns"]
 
 FORMAT = "granmix-md-checkpoint"
@@ -255,6 +256,67 @@ class Config:
         return hashlib.sha256(text.encode()).hexdigest()
 
 
+class Setup(NamedTuple):
+    """What :func:`check_config` derives from a valid configuration."""
+
+    mode: int            #: kernel mode of the heating
+    counts: np.ndarray   #: particles per species
+    volume: float        #: box volume giving the exact packing fraction
+    box: float           #: box side
+
+
+def check_config(config: Config, start: bool = False) -> Setup:
+    """The one check of an EDMD replica's configuration, made by :class:`Replica`
+    and by :func:`granmix.md.simulate` before any process starts (without
+    building a replica): a ParameterError naming the parameter for a bad one.
+
+    With ``start``, also that the lattice start fits without overlaps (what
+    building a fresh replica would find).
+    """
+    cfg = config
+    mix = cfg.mixture
+    if mix.batch_shape != ():
+        raise ParameterError("mixture: EDMD needs a single parameter point (no batch axes)")
+    d = mix.dim
+    if d not in (2, 3):
+        raise ParameterError(f"dim: EDMD needs d = 2 or 3, got {d}")
+    mode = heating_mode(cfg.heating)
+    phi = float(mix.packing)
+    if not 0 < phi <= MAX_PACKING[d]:
+        raise ParameterError(
+            f"packing: EDMD needs a packing fraction in (0, {MAX_PACKING[d]}] in {d}D, "
+            f"got {phi:.6g} (give --packing)")
+    for name, val in (("kicks", cfg.kicks), ("tc", cfg.tc), ("recenter", cfg.recenter)):
+        if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
+            raise ParameterError(f"{name}: must be a finite number > 0, got {val!r}")
+    counts = split_particles(mix.number_fraction, cfg.particles)
+    if np.any(counts < 2):
+        raise ParameterError(
+            f"particles: {cfg.particles} particles leave fewer than 2 in some species "
+            f"(per species: {counts.tolist()}); use more particles")
+    diameter = np.asarray(mix.diameter, dtype=float)
+    volume = float(np.sum(counts * sphere_volume(d) * diameter ** d)) / phi
+    box = volume ** (1.0 / d)
+    if box < 3.0 * float(diameter.max()) * (1.0 + 1e-9):
+        raise ParameterError(
+            f"particles: {cfg.particles} particles make a box of {box:.4g} < 3 largest "
+            "diameters; use more particles")
+    if cfg.initial_temperatures is not None:
+        ns = mix.n_species
+        t0 = np.asarray(cfg.initial_temperatures, dtype=float)
+        if t0.shape != (ns,) or np.any(~np.isfinite(t0)) or np.any(t0 <= 0):
+            raise ParameterError(
+                f"initial_temperatures: give {ns} finite values > 0, got {t0.tolist()}")
+    if start:
+        lattice(counts, diameter, box, d, _start_seeds(cfg)[1])
+    return Setup(mode, counts, volume, box)
+
+
+def _start_seeds(cfg: Config):
+    """(RNG words, lattice placement) seed sequences of a fresh replica."""
+    return np.random.SeedSequence(cfg.seed, spawn_key=(cfg.replica,)).spawn(2)
+
+
 class Replica:
     """One EDMD system: set-up and full dynamic state (see the module notes)."""
 
@@ -274,37 +336,17 @@ class Replica:
     def __init__(self, config: Config):
         self.config = cfg = config
         mix = cfg.mixture
-        if mix.batch_shape != ():
-            raise ParameterError("mixture: EDMD needs a single parameter point (no batch axes)")
         d = mix.dim
-        if d not in (2, 3):
-            raise ParameterError(f"dim: EDMD needs d = 2 or 3, got {d}")
-        self.mode = heating_mode(cfg.heating)
-        phi = float(mix.packing)
-        if not 0 < phi <= MAX_PACKING[d]:
-            raise ParameterError(
-                f"packing: EDMD needs a packing fraction in (0, {MAX_PACKING[d]}] in {d}D, "
-                f"got {phi:.6g} (give --packing)")
-        for name, val in (("kicks", cfg.kicks), ("tc", cfg.tc), ("recenter", cfg.recenter)):
-            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
-                raise ParameterError(f"{name}: must be a finite number > 0, got {val!r}")
-        self.counts_per_species = counts = split_particles(mix.number_fraction, cfg.particles)
-        if np.any(counts < 2):
-            raise ParameterError(
-                f"particles: {cfg.particles} particles leave fewer than 2 in some species "
-                f"(per species: {counts.tolist()}); use more particles")
+        setup = check_config(cfg)
+        self.mode, self.counts_per_species = setup.mode, setup.counts
+        counts = setup.counts
         n = int(counts.sum())
+        phi = float(mix.packing)
         self.mass = np.asarray(mix.mass, dtype=float)
         self.diameter = np.asarray(mix.diameter, dtype=float)
-        # the box that gives the exact packing fraction with these counts
-        self.volume = float(np.sum(counts * sphere_volume(d) * self.diameter ** d)) / phi
-        box = self.volume ** (1.0 / d)
-        self.box = box
+        self.volume, self.box = setup.volume, setup.box
+        box = setup.box
         smax = float(self.diameter.max())
-        if box < 3.0 * smax * (1.0 + 1e-9):
-            raise ParameterError(
-                f"particles: {cfg.particles} particles make a box of {box:.4g} < 3 largest "
-                "diameters; use more particles")
         self.lists = d == 3 and phi >= (LIST_PACKING_NOISE if self.mode == K.MODE_WHITE_NOISE
                                         else LIST_PACKING)
         skin = eps = 0.0
@@ -364,12 +406,8 @@ class Replica:
     def initial_temperatures(self) -> np.ndarray:
         cfg = self.config
         ns = cfg.mixture.n_species
-        if cfg.initial_temperatures is not None:
-            t0 = np.asarray(cfg.initial_temperatures, dtype=float)
-            if t0.shape != (ns,) or np.any(~np.isfinite(t0)) or np.any(t0 <= 0):
-                raise ParameterError(
-                    f"initial_temperatures: give {ns} finite values > 0, got {t0.tolist()}")
-            return t0
+        if cfg.initial_temperatures is not None:  # checked by check_config
+            return np.asarray(cfg.initial_temperatures, dtype=float)
         if cfg.heating is None:
             return np.ones(ns)
         mix = cfg.mixture
@@ -392,8 +430,7 @@ class Replica:
         counts = self.counts_per_species
         ns = len(counts)
         n = int(counts.sum())
-        seq = np.random.SeedSequence(cfg.seed, spawn_key=(cfg.replica,))
-        words_seq, place_seq = seq.spawn(2)
+        words_seq, place_seq = _start_seeds(cfg)
         self.rng = DK.seed_state(words_seq.generate_state(4, np.uint64))
         pos = lattice(counts, self.diameter, self.box, d, place_seq)
         species = np.repeat(np.arange(ns), counts).astype(np.int32)

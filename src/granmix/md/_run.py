@@ -17,6 +17,7 @@ from granmix.dsmc._run import (PROCESS_BYTES, _check_memory, _check_number, _che
                                progress_reporter, replica_checkpoint_path, stationarity)
 from granmix.md import _kernels as K
 from granmix.md._engine import (FORMAT, FORMAT_VERSION, GR_BINS, GR_WIDTH, Config, Replica,
+                                check_config,
                                 checkpoint_header, old_format_message,
                                 record_columns)
 from granmix.mixture import Mixture, ParameterError, sphere_volume
@@ -247,7 +248,7 @@ resume, progress, samples, initial_temperatures :
     if not events < 2.0**62:
         raise ParameterError("collisions", f"{events:.3g} collisions per replica cannot be "
                                            "counted (at most 2^62); use a shorter run")
-    Replica(cfgs[0])  # validate everything here, before any process starts
+    check_config(cfgs[0], start=True)  # everything, before any process starts
     paths = [None if checkpoint is None else replica_checkpoint_path(checkpoint, k, workers)
              for k in range(workers)]
     for path in paths:
