@@ -309,7 +309,7 @@ def test_derivation_reproduces_the_committed_tables():
     import subprocess
     import sys
 
-    script = pathlib.Path(__file__).resolve().parents[1] / "tools" / "derive_sonine3.py"
+    script = pathlib.Path(__file__).resolve().parents[1] / "tools" / "derive_sonine.py"
     run = subprocess.run([sys.executable, str(script), "--check"], capture_output=True,
                          text=True, timeout=900)
     assert run.returncode == 0 and "up to date" in run.stdout, run.stdout + run.stderr

@@ -47,6 +47,8 @@ FORMS = ("full", "linear")
 CLOSURE_FORMS = {"gaussian": None, "sonine": "linear", "sonine-full": "full",
                  "sonine-linear": "linear"}
 
+#: the terms of the moment tables the first-Sonine closures read (the product for "full")
+TERMS = ("1", "a2_i", "a2_j", "a2_i a2_j")
 #: largest |a2| accepted as a physical first-Sonine state
 A2_LIMIT = 0.6
 #: largest |ln(gamma_sonine/gamma_gaussian)| accepted as the branch of the Gaussian state
@@ -56,7 +58,7 @@ BRANCH_LIMIT = 0.5
 @functools.lru_cache(maxsize=8)
 def _tables(dim: int):
     """Coefficient matrix (LAM_DEGREE + 1, 2*4*(B_DEGREE + 1)) and B_d."""
-    c = _sonine_moments.coefficients(dim)
+    c = _sonine_moments.table(dim, (2, 4), TERMS)
     nl = c.shape[2]
     flat = np.ascontiguousarray(c.transpose(2, 0, 1, 3).reshape(nl, -1))
     b_d = math.pi ** ((dim - 1) / 2) / math.gamma(dim / 2)
@@ -271,7 +273,7 @@ def _solve_binary(mixture, heating, gaussian, form, *, max_iter=50):
     elastic = np.all(np.broadcast_to(mixture.restitution, shape + (2, 2)).reshape(
         size, 2, 2) == 1.0, axis=(-1, -2))
     u0 = np.where(ok0 & ~elastic, u0, np.nan)
-    table = _sonine_moments.coefficients(dim)
+    table = _sonine_moments.table(dim, (2, 4), TERMS)
     if form == "linear":
         table[:, 3] = 0.0
     _, _, b_d = _tables(dim)

@@ -12,8 +12,8 @@ second-, fourth- and sixth-moment balances
     M2_i + h2_i = 0,    M4_i + h4_i = 0,    M6_i + h6_i = 0,
 
 M2_i, M4_i, M6_i the collisional rates of change of <v^2>_i, <v^4>_i, <v^6>_i
-(:func:`collision_moments3`: the tables of :mod:`granmix.theory._sonine3_moments`, derived
-by ``tools/derive_sonine3.py``, exact for the ansatz to first order in the coefficients),
+(:func:`collision_moments3`: the tables of :mod:`granmix.theory._sonine_moments`, derived
+by ``tools/derive_sonine.py``, exact for the ansatz to first order in the coefficients),
 h2_i, h4_i, h6_i the heating's inputs (``fourth_moment_input`` and ``sixth_moment_input``
 of :mod:`granmix.heating`, with h2_i = -M2_i, the second-moment balance).
 
@@ -33,18 +33,20 @@ import math
 
 import numpy as np
 
-from granmix.theory import _sonine3_moments
+from granmix.theory import _sonine_moments
 from granmix.theory._sonine import _finish, _pair_arrays, damped_newton, flat_inputs
 
 __all__ = ["collision_moments3", "solve_sonine3", "A3_LIMIT"]
 
+#: the terms of the moment tables this closure reads: linear in (a2, a3)
+TERMS = ("1", "a2_i", "a2_j", "a3_i", "a3_j")
 #: largest |a3| accepted as a physical second-Sonine-order state
 A3_LIMIT = 0.6
 
 
 @functools.lru_cache(maxsize=8)
 def _tables(dim: int):
-    c = _sonine3_moments.coefficients(dim)
+    c = _sonine_moments.table(dim, (2, 4, 6), TERMS)
     return c, math.pi ** ((dim - 1) / 2) / math.gamma(dim / 2)
 
 
