@@ -207,13 +207,18 @@ def check_config(config: Config) -> tuple[int, int, np.ndarray]:
     if config.kick not in KICKS:
         raise ParameterError(f"kick: unknown white-noise kick {config.kick!r}; "
                              f"choose from {', '.join(KICKS)}")
-    if config.initial_temperatures is not None:
-        ns = mix.n_species
-        t0 = np.asarray(config.initial_temperatures, dtype=float)
+    check_initial_temperatures(config.initial_temperatures, mix.n_species)
+    return mode, bath, counts
+
+
+def check_initial_temperatures(value, ns: int) -> None:
+    """``initial_temperatures`` of a replica (DSMC or EDMD): None, or ``ns`` finite
+    values > 0 (ParameterError otherwise)."""
+    if value is not None:
+        t0 = np.asarray(value, dtype=float)
         if t0.shape != (ns,) or np.any(~np.isfinite(t0)) or np.any(t0 <= 0):
             raise ParameterError(
                 f"initial_temperatures: give {ns} finite values > 0, got {t0.tolist()}")
-    return mode, bath, counts
 
 
 class Replica:

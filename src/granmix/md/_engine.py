@@ -22,7 +22,8 @@ import numpy as np
 from granmix import _correlation as C
 from granmix.dsmc import _estimators as E
 from granmix.dsmc import _kernels as DK
-from granmix.dsmc._engine import HIST_BINS, HIST_WIDTH, RECORD_STEPS, split_particles
+from granmix.dsmc._engine import (HIST_BINS, HIST_WIDTH, RECORD_STEPS, check_initial_temperatures,
+                                  split_particles)
 from granmix.dsmc._engine import Replica as _DSMCReplica
 from granmix.heating import FreeCooling, WhiteNoise, md_heatings
 from granmix.md import _kernels as K
@@ -301,12 +302,7 @@ def check_config(config: Config, start: bool = False) -> Setup:
         raise ParameterError(
             f"particles: {cfg.particles} particles make a box of {box:.4g} < 3 largest "
             "diameters; use more particles")
-    if cfg.initial_temperatures is not None:
-        ns = mix.n_species
-        t0 = np.asarray(cfg.initial_temperatures, dtype=float)
-        if t0.shape != (ns,) or np.any(~np.isfinite(t0)) or np.any(t0 <= 0):
-            raise ParameterError(
-                f"initial_temperatures: give {ns} finite values > 0, got {t0.tolist()}")
+    check_initial_temperatures(cfg.initial_temperatures, mix.n_species)
     if start:
         lattice(counts, diameter, box, d, _start_seeds(cfg)[1])
     return Setup(mode, counts, volume, box)
