@@ -35,7 +35,8 @@ import hashlib
 import io
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from typing import ClassVar
 
 import numpy as np
 
@@ -156,8 +157,15 @@ def _digest(arrays: dict) -> str:
 
 
 @dataclass
-class Config:
-    """Everything that defines one replica's run (hashed into checkpoints)."""
+class ReplicaConfig:
+    """What defines one replica's run in either engine (hashed into checkpoints);
+    each engine's ``Config`` adds its own fields and its ``ENGINE_VERSION``.
+
+    collisions, burn_in, step, samples : collisions per particle (production,
+    discarded first, between two records, between two samples of the series).
+    """
+
+    ENGINE_VERSION: ClassVar[int]
 
     mixture: Mixture
     heating: object
@@ -169,21 +177,31 @@ class Config:
     seed: int
     replica: int
     initial_temperatures: tuple | None = None
-    kick: str = "three-point"
 
     def describe(self) -> dict:
         h = self.heating
-        hd = None if h is None else {"name": h.name, **{k: getattr(h, k) for k in
-                                                       h.__dataclass_fields__}}
-        return {"mixture": self.mixture.to_dict(), "heating": hd, "particles": self.particles,
-                "collisions": self.collisions, "burn_in": self.burn_in, "step": self.step,
-                "samples": self.samples, "seed": self.seed, "replica": self.replica,
-                "initial_temperatures": self.initial_temperatures, "kick": self.kick,
-                "engine": FORMAT_VERSION}
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["mixture"] = self.mixture.to_dict()
+        out["heating"] = None if h is None else {
+            "name": h.name, **{k: getattr(h, k) for k in h.__dataclass_fields__}}
+        out["engine"] = self.ENGINE_VERSION
+        return out
 
     def digest(self) -> str:
         text = json.dumps(self.describe(), sort_keys=True, default=float)
         return hashlib.sha256(text.encode()).hexdigest()
+
+
+@dataclass
+class Config(ReplicaConfig):
+    """Everything that defines one DSMC replica's run (hashed into checkpoints).
+
+    kick : the white-noise kick distribution (one of ``KICKS``).
+    """
+
+    ENGINE_VERSION: ClassVar[int] = FORMAT_VERSION
+
+    kick: str = "three-point"
 
 
 def check_config(config: Config) -> tuple[int, int, np.ndarray]:

@@ -10,20 +10,19 @@ checkpoints, replicas and progress bar) and combines them.
 
 from __future__ import annotations
 
-import hashlib
 import io
 import json
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 
 from granmix import _correlation as C
 from granmix.dsmc import _estimators as E
 from granmix.dsmc import _kernels as DK
-from granmix.dsmc._engine import (HIST_BINS, HIST_WIDTH, RECORD_STEPS, check_initial_temperatures,
-                                  split_particles)
+from granmix.dsmc._engine import (HIST_BINS, HIST_WIDTH, RECORD_STEPS, ReplicaConfig,
+                                  check_initial_temperatures, split_particles)
 from granmix.dsmc._engine import Replica as _DSMCReplica
 from granmix.heating import FreeCooling, WhiteNoise, md_heatings
 from granmix.md import _kernels as K
@@ -217,44 +216,21 @@ def old_format_message(where, header: dict) -> str:
 
 
 @dataclass
-class Config:
-    """Everything that defines one replica's run (hashed into checkpoints).
+class Config(ReplicaConfig):
+    """Everything that defines one EDMD replica's run (hashed into checkpoints).
 
-    collisions, burn_in, step : collisions per particle (production, discarded
-    first, between two records).  kicks : white-noise kicks per particle per
+    kicks : white-noise kicks per particle per
     collision of one particle (the Poisson kick rate over the Enskog
     collision frequency at the starting temperatures).  tc : the TC model's
     time in mean free times.  recenter : collisions per particle between two
     removals of the centre-of-mass velocity under white noise.
     """
 
-    mixture: Mixture
-    heating: object
-    particles: int
-    collisions: float
-    burn_in: float
-    step: float
-    samples: float
-    seed: int
-    replica: int
-    initial_temperatures: tuple | None = None
+    ENGINE_VERSION: ClassVar[int] = FORMAT_VERSION
+
     kicks: float = 1.0
     tc: float = 1e-5
     recenter: float = 10.0
-
-    def describe(self) -> dict:
-        h = self.heating
-        hd = None if h is None else {"name": h.name, **{k: getattr(h, k) for k in
-                                                       h.__dataclass_fields__}}
-        return {"mixture": self.mixture.to_dict(), "heating": hd, "particles": self.particles,
-                "collisions": self.collisions, "burn_in": self.burn_in, "step": self.step,
-                "samples": self.samples, "seed": self.seed, "replica": self.replica,
-                "initial_temperatures": self.initial_temperatures, "kicks": self.kicks,
-                "tc": self.tc, "recenter": self.recenter, "engine": FORMAT_VERSION}
-
-    def digest(self) -> str:
-        text = json.dumps(self.describe(), sort_keys=True, default=float)
-        return hashlib.sha256(text.encode()).hexdigest()
 
 
 class Setup(NamedTuple):
