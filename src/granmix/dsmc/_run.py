@@ -951,24 +951,36 @@ def _combine(mixture, heating, summaries, cfg, seed, particles, workers, message
     sym = total_counts + total_counts.T - np.diag(np.diag(total_counts))
     accepted = int(total_counts.sum())
     wall = max(wall, 1e-12)
+    return DSMCResult.from_flat(
+        temperature_ratio=float(ratio), temperature_ratio_err=float(ratio_err),
+        temperatures=temps, temperatures_err=temps_err, a2=a2, a2_err=a2_err,
+        cooling_rate=float(cooling), cooling_rate_err=float(cooling_err),
+        **run_fields(cfg, heating, d, seed, particles, workers, len(summaries), sym, cpp,
+                     candidates, accepted, wall, cpu, s0, hist),
+        resumed=bool(resumed), messages=tuple(messages), success=success, message=message)
+
+
+def run_fields(cfg, heating, dim, seed, particles, workers, replicas, counts, cpp, candidates,
+               accepted, wall, cpu, s0, hist) -> dict:
+    """The result fields both engines (DSMC, EDMD) fill the same way: the run's
+    size, counts and speed, the series of replica 0 (summary ``s0``) and the
+    velocity histograms ``hist`` normalised to densities, beside the Gaussian.
+    ``counts``: the symmetric N x N collision counts; ``candidates``: the
+    candidate pairs (DSMC) or events (EDMD) behind the ``accepted`` collisions."""
     series = s0["series"][:int(s0["series_meta"][0])]
     edges = np.linspace(-HIST_WIDTH, HIST_WIDTH, HIST_BINS + 1)
     width = edges[1] - edges[0]
     tot = hist.sum(axis=1, keepdims=True)
     dens = np.divide(hist, tot * width, out=np.zeros_like(hist), where=tot > 0)
     centres = 0.5 * (edges[1:] + edges[:-1])
-    return DSMCResult.from_flat(
-        temperature_ratio=float(ratio), temperature_ratio_err=float(ratio_err),
-        temperatures=temps, temperatures_err=temps_err, a2=a2, a2_err=a2_err,
-        collisions=float(cfg.collisions) * workers, collision_counts=sym,
-        collisions_total=int(np.triu(sym).sum()),
-        collisions_per_particle=float(cpp), candidates=candidates,
-        acceptance=accepted / max(candidates, 1), wall_seconds=float(wall),
-        collisions_per_second=accepted / wall, cpu_seconds=float(cpu),
-        collisions_per_cpu_second=accepted / max(cpu, 1e-12), seed=seed, particles=particles,
-        workers=workers, replicas=len(summaries), burn_in=cfg.burn_in, step=cfg.step,
-        heating="none" if heating is None else heating.name, dim=d,
-        cooling_rate=float(cooling), cooling_rate_err=float(cooling_err),
-        time=series[:, 0].copy(), temperature_series=series[:, 1:].copy(),
-        histogram_edges=edges, histograms=dens, gaussian=np.exp(-centres**2) / math.sqrt(math.pi),
-        resumed=bool(resumed), messages=tuple(messages), success=success, message=message)
+    return dict(
+        collisions=float(cfg.collisions) * workers, collision_counts=counts,
+        collisions_total=int(np.triu(counts).sum()), collisions_per_particle=float(cpp),
+        candidates=candidates, acceptance=accepted / max(candidates, 1),
+        wall_seconds=float(wall), collisions_per_second=accepted / wall,
+        cpu_seconds=float(cpu), collisions_per_cpu_second=accepted / max(cpu, 1e-12),
+        seed=seed, particles=particles, workers=workers, replicas=replicas,
+        burn_in=cfg.burn_in, step=cfg.step, heating="none" if heating is None else heating.name,
+        dim=dim, time=series[:, 0].copy(), temperature_series=series[:, 1:].copy(),
+        histogram_edges=edges, histograms=dens,
+        gaussian=np.exp(-centres**2) / math.sqrt(math.pi))

@@ -10,11 +10,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from granmix.dsmc import _estimators as E
-from granmix.dsmc._engine import HIST_BINS, HIST_WIDTH, RECORD_STEPS
+from granmix.dsmc._engine import HIST_BINS, RECORD_STEPS
 from granmix.dsmc import DSMCResult, RunInfo
 from granmix.dsmc._run import (PROCESS_BYTES, _check_memory, _check_number, _checkpoint_lock,
                                _run_parallel, _run_replica, check_run_arguments,
-                               progress_reporter, replica_checkpoint_path, stationarity)
+                               progress_reporter, replica_checkpoint_path, run_fields,
+                               stationarity)
 from granmix.md import _kernels as K
 from granmix.md._engine import (FORMAT, FORMAT_VERSION, GR_BINS, GR_WIDTH, Config, Replica,
                                 check_config,
@@ -378,27 +379,13 @@ def _combine(mixture, heating, summaries, cfg, seed, particles, workers, message
         messages = list(messages) + [f"overlap found: min (r - sigma)/sigma = {gap:.3g}"]
     if tcs:
         messages = list(messages) + [f"the TC rule made {tcs} collisions elastic"]
-    hedges = np.linspace(-HIST_WIDTH, HIST_WIDTH, HIST_BINS + 1)
-    width = hedges[1] - hedges[0]
-    tot = hist.sum(axis=1, keepdims=True)
-    hdens = np.divide(hist, tot * width, out=np.zeros_like(hist), where=tot > 0)
-    hc = 0.5 * (hedges[1:] + hedges[:-1])
-    series = s0["series"][:int(s0["series_meta"][0])]
     chi_e = s0["chi_enskog"]
     return MDResult.from_flat(
         temperature_ratio=float(ratio_), temperature_ratio_err=float(ratio_err),
         temperatures=temps, temperatures_err=temps_err, a2=a2, a2_err=a2_err,
-        collisions=float(cfg.collisions) * workers, collision_counts=sym,
-        collisions_total=int(np.triu(sym).sum()), collisions_per_particle=cpp,
-        candidates=events,
-        acceptance=accepted / max(events, 1), wall_seconds=float(wall),
-        collisions_per_second=accepted / wall, cpu_seconds=float(cpu),
-        collisions_per_cpu_second=accepted / max(cpu, 1e-12), seed=seed, particles=particles,
-        workers=workers, replicas=len(summaries), burn_in=cfg.burn_in, step=cfg.step,
-        heating="none" if heating is None else heating.name, dim=d,
         cooling_rate=float(cooling), cooling_rate_err=float(cooling_err),
-        time=series[:, 0].copy(), temperature_series=series[:, 1:].copy(),
-        histogram_edges=hedges, histograms=hdens, gaussian=np.exp(-hc**2) / math.sqrt(math.pi),
+        **run_fields(cfg, heating, d, seed, particles, workers, len(summaries), sym, cpp, events,
+                     accepted, wall, cpu, s0, hist),
         packing=float(mixture.packing), pressure=float(pressure),
         pressure_err=float(pressure_err), compressibility=zc, compressibility_err=zc_err,
         chi_measured=chi, chi_measured_err=chi_err,
