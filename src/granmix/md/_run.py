@@ -378,7 +378,8 @@ def _combine(mixture, heating, summaries, cfg, seed, particles, workers, message
     if gap < -1e-9:
         messages = list(messages) + [f"overlap found: min (r - sigma)/sigma = {gap:.3g}"]
     if tcs:
-        messages = list(messages) + [f"the TC rule made {tcs} collisions elastic"]
+        messages = list(messages) + [
+            f"the TC rule made {tcs} collision{'s' if tcs != 1 else ''} elastic"]
     chi_e = s0["chi_enskog"]
     return MDResult.from_flat(
         temperature_ratio=float(ratio_), temperature_ratio_err=float(ratio_err),
