@@ -21,7 +21,7 @@ from numba import njit
 __all__ = ["solve_points"]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _prepare(C, b, like, cross):
     """like[sp, mom, t] at lam = 1/2 and cross[sp, mom, t, p] with b_ij inserted."""
     npow, nq = C.shape[2], C.shape[3]
@@ -44,7 +44,7 @@ def _prepare(C, b, like, cross):
                 like[sp, mom, t] = acc_like
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _terms(u, like, cross, wl, wc, nu_w, mass, kl, kc, geo):
     """At u: the scaled pair terms kl[sp, mom, t] (like pair), kc[sp, mom, t] (unlike
     pair) and geo = (theta_0, theta_1, nu_0, nu_1)."""
@@ -74,7 +74,7 @@ def _terms(u, like, cross, wl, wc, nu_w, mass, kl, kc, geo):
     geo[3] = nu_w[1, 0] * s01 + nu_w[1, 1] * math.sqrt(2.0 * th1)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _balances(a0, a1, kl, kc, geo, h2, mode, free, g0, g1, linear, m, out):
     """Residuals into ``out`` (energy balance, then the free species' fourth moments) and
     the moments into m[sp, 0: M2 | 1: M4 | 2: M2 Gaussian part]."""
@@ -110,7 +110,7 @@ def _balances(a0, a1, kl, kc, geo, h2, mode, free, g0, g1, linear, m, out):
         out[1 + j] = (m[sp, 1] + h4) / (geo[2 + sp] * th * th)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def solve_points(u0, C, b, wl, wc, nu_w, mass, h2, mode, free, g0, g1, linear, max_iter, tol):
     """Newton from (u0, a2 = 0) at every point; returns (u, a2, M2, converged, iterations)."""
     size = u0.shape[0]
@@ -186,7 +186,7 @@ def solve_points(u0, C, b, wl, wc, nu_w, mass, h2, mode, free, g0, g1, linear, m
     return u_out, a_out, m2_out, ok, nit
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _solve_small(jac, r, A, x):
     """x = jac^-1 r by Gaussian elimination with partial pivoting (k <= 3); False if
     singular or not finite."""
