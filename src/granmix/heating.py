@@ -24,16 +24,26 @@ import numpy as np
 
 from granmix.errors import ParameterError
 from granmix._labels import warn_renamed
+from granmix.mixture import real_array, real_number
 
 __all__ = ["Heating", "WhiteNoise", "FreeCooling", "GaussianThermostat", "ElasticBath",
            "Tracer", "EnergyInput", "HEATINGS", "heating_from_name", "option_names",
            "dsmc_heatings", "md_heatings"]
 
 
-def _positive(name: str, value) -> None:
-    if not (isinstance(value, (int, float, np.floating, np.integer))
-            and math.isfinite(value) and value > 0):
-        raise ParameterError(name, f"must be a finite number > 0, got {value!r}")
+def _positive(name: str, value):
+    """``value`` as a number (:func:`granmix.mixture.real_number`) if it is finite and
+    > 0, else :class:`ParameterError` for ``name``."""
+    number = real_number(name, value)
+    if not (math.isfinite(number) and number > 0):
+        raise ParameterError(name, f"must be a finite number > 0, got {number!r}")
+    return number
+
+
+def _set_positive(heating, *names) -> None:
+    """Check the positive fields ``names`` of a frozen heating, keeping their numbers."""
+    for name in names:
+        object.__setattr__(heating, name, _positive(name, getattr(heating, name)))
 
 
 def _species_index(name: str, value) -> None:
@@ -168,7 +178,7 @@ class WhiteNoise(Heating):
             warn_renamed("strength", "noise", "WhiteNoise():")
             noise = strength
         object.__setattr__(self, "noise", noise)
-        _positive("noise", self.noise)
+        _set_positive(self, "noise")
 
     @property
     def strength(self) -> float:
@@ -233,7 +243,7 @@ class FreeCooling(Heating):
     md: ClassVar[bool] = True
 
     def __post_init__(self):
-        _positive("temperature", self.temperature)
+        _set_positive(self, "temperature")
 
     def scaled(self) -> "GaussianThermostat":
         return GaussianThermostat(temperature=self.temperature)
@@ -266,7 +276,7 @@ class GaussianThermostat(Heating):
     cooling: ClassVar[bool] = True
 
     def __post_init__(self):
-        _positive("temperature", self.temperature)
+        _set_positive(self, "temperature")
 
     def energy_input(self, mixture, temperatures=None, loss=None):
         """FT_i = zeta T_i with zeta = sum_j n_j L_j / sum_j n_j T_j (single point):
@@ -323,7 +333,7 @@ class ElasticBath(Heating):
     dsmc: ClassVar[bool] = True
 
     def __post_init__(self):
-        _positive("temperature", self.temperature)
+        _set_positive(self, "temperature")
         _species_index("bath", self.bath)
 
     def held_species(self, n_species):
@@ -354,7 +364,7 @@ class Tracer(Heating):
     species_option: ClassVar[str] = "tracer"
 
     def __post_init__(self):
-        _positive("temperature", self.temperature)
+        _set_positive(self, "temperature")
         _species_index("tracer", self.tracer)
 
     def held_species(self, n_species):
@@ -391,8 +401,8 @@ class EnergyInput(Heating):
 
     def __post_init__(self):
         if not callable(self.power):
-            arr = np.asarray(self.power, dtype=float)
-            if arr.ndim == 0 or np.any(~np.isfinite(arr)) or np.any(arr < 0):
+            arr = real_array("power", self.power)
+            if arr.ndim != 1 or np.any(~np.isfinite(arr)) or np.any(arr < 0):
                 raise ParameterError("power", "give one finite value >= 0 per species")
             if not np.any(arr > 0):
                 raise ParameterError("power", "at least one species needs a positive energy "
@@ -417,7 +427,11 @@ class EnergyInput(Heating):
             self.check(mixture)
             arr = np.asarray(self.power)
             return np.broadcast_to(arr, mixture.batch_shape + arr.shape)
-        return np.asarray(self.power(temperatures), dtype=float)
+        power = real_array("power", self.power(temperatures))
+        if power.shape != np.shape(temperatures):
+            raise ParameterError("power", f"the function returned shape {power.shape} for "
+                                          f"temperatures of shape {np.shape(temperatures)}")
+        return power
 
     def fourth_moment_input(self, dim, theta, a2, h2):
         """Assumed: the energy enters as independent Gaussian velocity kicks (a white
@@ -457,7 +471,7 @@ def heating_from_name(name: str, **options) -> Heating:
     ``tracer``, ``power``; species numbered from 1).  The one builder from a name."""
     try:
         cls = HEATINGS[name]
-    except KeyError:
+    except (KeyError, TypeError):
         raise ParameterError(
             "heating", f"unknown mechanism {name!r}; choose one of {', '.join(HEATINGS)}"
         ) from None

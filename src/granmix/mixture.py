@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from collections.abc import Mapping
+from decimal import Decimal
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -22,7 +24,89 @@ from granmix.errors import ParameterError
 from granmix._labels import renamed_keywords, warn_renamed
 
 __all__ = ["Mixture", "ParameterError", "restitution_matrix", "sphere_volume",
-           "close_packing"]
+           "close_packing", "real_array", "real_number"]
+
+
+def _refuse_leaf(name: str, leaf) -> None:
+    """Refuse a value that numpy would turn into a float by a guess: a bool (True
+    read as 1), text ("2", b"2"), a complex number (its imaginary part dropped) or
+    an object that is no number."""
+    if isinstance(leaf, (bool, np.bool_)):
+        raise ParameterError(name, f"{leaf!r} is a truth value, not a number")
+    if isinstance(leaf, (str, bytes)):
+        raise ParameterError(name, f"{leaf!r} is text, not a number; convert it first")
+    if isinstance(leaf, np.ndarray):
+        _refuse_dtype(name, leaf)
+        if leaf.dtype.kind == "O":
+            for item in leaf.ravel():
+                _refuse_leaf(name, item)
+        return
+    if leaf is None or isinstance(leaf, (numbers.Real, Decimal)):
+        return  # None reads as NaN, which the range checks refuse by name
+    if isinstance(leaf, numbers.Complex):
+        raise ParameterError(name, f"{leaf!r} is complex; give a real number")
+    raise ParameterError(name, f"{type(leaf).__name__} {_short(leaf)} is not a number")
+
+
+def _refuse_dtype(name: str, arr: np.ndarray) -> None:
+    kind = arr.dtype.kind
+    if kind == "b":
+        raise ParameterError(name, "truth values (True/False) are not numbers")
+    if kind == "c":
+        raise ParameterError(name, "complex values; give real numbers")
+    if kind in "USV":
+        raise ParameterError(name, "text, not numbers; convert it first")
+    if kind in "mM":
+        raise ParameterError(name, "dates or times, not numbers")
+    if isinstance(arr, np.ma.MaskedArray) and np.ma.is_masked(arr):
+        raise ParameterError(name, "a masked array with masked values; fill them first")
+
+
+def real_array(name: str, value) -> np.ndarray:
+    """``value`` as an array of floats, or :class:`ParameterError` for ``name``.
+
+    The one conversion of every number a mixture or a heating takes: Python and
+    numpy numbers, 0-d arrays, :class:`~fractions.Fraction`, :class:`~decimal.Decimal`
+    and nested lists of them are read as floats; bools, text, complex numbers,
+    masked values, ragged lists, objects that are no numbers and integers beyond
+    the float range are refused by name (numpy would read True as 1, "2" as 2
+    and drop an imaginary part).  None reads as NaN, for the range checks to refuse.
+    """
+    if isinstance(value, np.ndarray):
+        _refuse_dtype(name, value)
+        if value.dtype.kind != "O":
+            return np.asarray(value, dtype=float)
+    stack = [value]
+    while stack:  # every leaf of nested lists and tuples, without recursion
+        item = stack.pop()
+        if isinstance(item, (list, tuple)):
+            stack.extend(item)
+        else:
+            _refuse_leaf(name, item)
+    try:
+        return np.asarray(value, dtype=float)
+    except OverflowError:
+        raise ParameterError(name, "an integer beyond the floating-point range") from None
+    except (TypeError, ValueError) as exc:
+        text = str(exc).split(".")[0].split("\n")[0]
+        raise ParameterError(name, f"not an array of numbers ({text})") from None
+
+
+def real_number(name: str, value):
+    """One real number (see :func:`real_array`); a Python float, or an int that a float
+    holds exactly, is returned as given, any other number as a float."""
+    if isinstance(value, float) or (isinstance(value, int) and not isinstance(value, bool)
+                                    and abs(value) <= 2**53):
+        return value
+    arr = real_array(name, value)
+    if arr.ndim != 0:
+        raise ParameterError(name, f"give one number, got an array of shape {arr.shape}")
+    return float(arr)
+
+
+def _short(value) -> str:
+    text = repr(value).replace("\n", " ")
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def sphere_volume(dim: int) -> float:
@@ -64,7 +148,8 @@ def restitution_matrix(value, n_species: int) -> np.ndarray:
     """
     if isinstance(value, Mapping):
         default = value.get("*")
-        mat = np.full((n_species, n_species), np.nan if default is None else float(default))
+        mat = np.full((n_species, n_species),
+                      np.nan if default is None else real_number("alpha", default))
         seen: dict[tuple, tuple] = {}
         for key, val in value.items():
             label = str(key).strip()
@@ -78,6 +163,9 @@ def restitution_matrix(value, n_species: int) -> np.ndarray:
                 raise ParameterError(
                     "alpha", f"pair {label!r} names a species outside 1..{n_species}")
             pair = (min(i, j), max(i, j))
+            val = real_number("alpha", val)
+            if np.isnan(val):
+                raise ParameterError("alpha", f"pair {label!r}: NaN is not a value")
             if pair in seen and seen[pair][1] != float(val):
                 raise ParameterError(
                     "alpha", f"pair {seen[pair][0]!r} = {seen[pair][1]:g} and {label!r} = "
@@ -92,7 +180,7 @@ def restitution_matrix(value, n_species: int) -> np.ndarray:
                          "species; give every pair, or one value for all pairs first "
                          "(e.g. 0.9 12=0.8)")
         return mat
-    arr = np.asarray(value, dtype=float)
+    arr = real_array("alpha", value)
     if arr.ndim >= 2 and arr.shape[-2:] == (n_species, n_species):
         return arr
     if arr.ndim >= 2 and arr.shape[-2:] == (1, 1):
@@ -112,15 +200,18 @@ def _pair_matrix(alpha11, alpha22, alpha12) -> np.ndarray:
     """(..., 2, 2) restitution matrix of a binary mixture from its three (broadcastable)
     coefficients."""
     try:
-        a11, a22, a12 = np.broadcast_arrays(*(np.asarray(a, dtype=float)
-                                              for a in (alpha11, alpha22, alpha12)))
+        a11, a22, a12 = np.broadcast_arrays(*(real_array(name, a) for name, a in
+                                              (("alpha11", alpha11), ("alpha22", alpha22),
+                                               ("alpha12", alpha12))))
+    except ParameterError:
+        raise
     except (TypeError, ValueError) as exc:
         raise ParameterError("alpha", f"alpha11, alpha22, alpha12: {exc}") from None
     return np.stack([np.stack([a11, a12], axis=-1), np.stack([a12, a22], axis=-1)], axis=-2)
 
 
 def _species_array(name: str, value, n_species: int | None = None) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
+    arr = real_array(name, value)
     if arr.ndim == 0:
         raise ParameterError(name, "give one value per species")
     if n_species is not None and arr.shape[-1] != n_species:
@@ -177,8 +268,10 @@ class Mixture:
         ``partner``): they are broadcast by dimension name and the results'
         ``to_xarray()`` keep their dimensions and coordinates.
         """
-        from granmix._labels import align_inputs
+        from granmix._labels import _is_labelled, align_inputs
 
+        if not _is_labelled(mass):
+            mass = real_array("mass", mass)
         if "species" in getattr(mass, "dims", ()):
             n = mass.sizes["species"]
         else:
@@ -195,21 +288,21 @@ class Mixture:
         density = _species_array("number_density",
                                  np.ones(n) if density is None else density, n)
         if not isinstance(dim, (int, np.integer)) or isinstance(dim, bool) or dim < 1:
-            raise ParameterError("dim", f"must be an integer >= 1, got {dim!r}")
+            raise ParameterError("dim", f"must be an integer >= 1, got {_short(dim)}")
         dim = int(dim)
         _check_pair_memory(n, mass, diameter, density)
         alpha = restitution_matrix(restitution, n)
         _check_batch_shapes(mass=mass.shape[:-1], diameter=diameter.shape[:-1],
                             number_density=density.shape[:-1], alpha=alpha.shape[:-2])
         if packing is not None:
-            packing = np.asarray(packing, dtype=float)
+            packing = real_array("packing", packing)
             _check_batch_shapes(mass=mass.shape[:-1], diameter=diameter.shape[:-1],
                                 number_density=density.shape[:-1], alpha=alpha.shape[:-2],
                                 packing=packing.shape)
             if np.any(~np.isfinite(packing)) or np.any(packing <= 0):
                 raise ParameterError("packing",
                                      f"must be a finite number > 0, got {_show(packing)}")
-            if np.any(density < 0) or np.any(np.sum(density, axis=-1) <= 0):
+            if np.any(density < 0) or np.any(np.max(density, axis=-1) <= 0):
                 raise ParameterError("number_density",
                                      "number fractions must be >= 0 with a positive sum")
             unit = np.sum(density * sphere_volume(dim) * diameter**dim, axis=-1)
@@ -245,32 +338,45 @@ class Mixture:
         mass_ratio, diameter_ratio = given["mass_ratio"], given["diameter_ratio"]
         density_ratio, restitution = given["number_density_ratio"], given["restitution"]
         packing = given["packing"]
-        mr, sr, dr = np.broadcast_arrays(*(np.asarray(x, dtype=float)
-                                           for x in (mass_ratio, diameter_ratio, density_ratio)))
+        ratios = {"mass_ratio": mass_ratio, "diameter_ratio": diameter_ratio,
+                  "number_density_ratio": density_ratio}
+        try:
+            mr, sr, dr = np.broadcast_arrays(*(real_array(k, x) for k, x in ratios.items()))
+        except ValueError as exc:
+            if isinstance(exc, ParameterError):
+                raise
+            raise ParameterError("mass_ratio", "mass_ratio, diameter_ratio and "
+                                 "number_density_ratio do not broadcast together") from None
         one = np.ones_like(mr)
         mass = np.stack([one, mr], axis=-1)
         diameter = np.stack([one, sr], axis=-1)
         density = np.stack([one, dr], axis=-1)
-        alpha = np.asarray(restitution, dtype=float) if not isinstance(restitution, Mapping) \
-            else restitution
-        alpha = restitution_matrix(alpha, 2)
+        alpha = restitution_matrix(restitution, 2)
         mixture = cls.create(mass, diameter, density, alpha, dim=dim,
                              correlation=correlation, packing=packing)
         return mixture if labels is None else dataclasses.replace(mixture, labels=labels)
 
     def __post_init__(self):
-        for name in ("mass", "diameter", "number_density", "restitution"):
-            object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=float))
+        for name, param in (("mass", "mass"), ("diameter", "diameter"),
+                            ("number_density", "number_density"), ("restitution", "alpha")):
+            arr = real_array(param, getattr(self, name))
+            if arr.ndim < (2 if name == "restitution" else 1):
+                raise ParameterError(param, "give one value per species" if param != "alpha"
+                                     else "give an NxN matrix")
+            object.__setattr__(self, name, arr)
         n = self.mass.shape[-1]
-        if self.diameter.shape[-1] != n or self.number_density.shape[-1] != n:
-            raise ParameterError("mass, diameter, number_density: one value per species each")
+        for name in ("diameter", "number_density"):
+            if getattr(self, name).shape[-1] != n:
+                raise ParameterError(name, f"expected {n} values (one per species), got "
+                                           f"{getattr(self, name).shape[-1]}")
         if self.restitution.shape[-2:] != (n, n):
             raise ParameterError("alpha", f"must be an {n}x{n} matrix")
         _check_batch_shapes(mass=self.mass.shape[:-1], diameter=self.diameter.shape[:-1],
                             number_density=self.number_density.shape[:-1],
                             alpha=self.restitution.shape[:-2])
-        if not (isinstance(self.dim, (int, np.integer)) and self.dim >= 1):
-            raise ParameterError("dim", f"must be an integer >= 1, got {self.dim!r}")
+        if not (isinstance(self.dim, (int, np.integer)) and not isinstance(self.dim, bool)
+                and self.dim >= 1):
+            raise ParameterError("dim", f"must be an integer >= 1, got {_short(self.dim)}")
         if not _within(self.mass, 0, np.inf, low_open=True):
             raise ParameterError("mass", f"must be > 0 and finite, got {_show(self.mass)}")
         if not _within(self.diameter, 0, np.inf, low_open=True):
@@ -278,7 +384,7 @@ class Mixture:
         if not _within(self.number_density, 0, np.inf):
             raise ParameterError("number_density", f"must be >= 0 and finite, got "
                                                    f"{_show(self.number_density)}")
-        if np.any(np.sum(self.number_density, axis=-1) <= 0):
+        if np.any(np.max(self.number_density, axis=-1) <= 0):
             raise ParameterError("number_density", "at least one species needs a positive one")
         a = self.restitution
         if not _within(a, 0, 1, high_open=False):
@@ -302,13 +408,15 @@ class Mixture:
                                "packing fraction is given)")
             chi = _correlation.MODELS[model](self)
         else:
-            chi = np.asarray(model, dtype=float)
+            chi = real_array("chi", model)
             if chi.shape[-2:] != (n, n):
                 raise ParameterError("chi", f"an explicit matrix must be {n}x{n}")
             if np.any(~np.isfinite(chi)) or np.any(chi <= 0):
                 raise ParameterError("chi", "pair correlations must be > 0 and finite")
             if not np.allclose(chi, np.swapaxes(chi, -1, -2), rtol=1e-12, atol=0):
                 raise ParameterError("chi", "the matrix must be symmetric")
+            _check_batch_shapes(mass=self.mass.shape[:-1], alpha=a.shape[:-2],
+                                chi=chi.shape[:-2])
             object.__setattr__(self, "correlation", chi)
         object.__setattr__(self, "_chi", np.asarray(chi, dtype=float))
 
@@ -346,7 +454,8 @@ class Mixture:
     @property
     def pair_diameter(self) -> np.ndarray:
         """sigma_ij = (sigma_i + sigma_j)/2, shape (..., N, N)."""
-        return 0.5 * (self.diameter[..., :, None] + self.diameter[..., None, :])
+        # halves first: the sum of two diameters near the float maximum overflows
+        return 0.5 * self.diameter[..., :, None] + 0.5 * self.diameter[..., None, :]
 
     @property
     def pair_correlation(self) -> np.ndarray:
@@ -355,6 +464,10 @@ class Mixture:
 
     def replace(self, **changes) -> Mixture:
         """A copy with some fields changed (validated again)."""
+        fields = [f.name for f in dataclasses.fields(self) if not f.name.startswith("_")]
+        for key in changes:
+            if key not in fields:
+                raise ParameterError(key, f"not a field of Mixture ({', '.join(fields)})")
         if "correlation" not in changes and not isinstance(self.correlation, str):
             changes["correlation"] = self.correlation
         return dataclasses.replace(self, _chi=None, **changes)
@@ -363,6 +476,14 @@ class Mixture:
         """The single-point mixture at batch ``index``."""
         shape = self.batch_shape
         n = self.n_species
+        try:
+            picked = np.broadcast_to(np.empty(()), shape)[index]
+        except (IndexError, TypeError, ValueError):
+            raise ParameterError("index", f"{_short(index)} is no point of the batch of shape "
+                                          f"{shape}") from None
+        if np.shape(picked) != ():
+            raise ParameterError("index", f"{_short(index)} names {np.size(picked)} points of "
+                                          f"the batch of shape {shape}, not one")
 
         def take(arr, extra):
             return np.broadcast_to(arr, shape + arr.shape[arr.ndim - extra:])[index]

@@ -24,6 +24,8 @@ import math
 import numpy as np
 
 from granmix._labels import renamed_keywords
+from granmix.errors import ParameterError
+from granmix.mixture import real_array
 
 __all__ = ["balance_constant", "pair_weight", "energy_loss", "loss_coefficients",
            "binary_loss", "collisional_loss", "cooling_rates", "collision_frequency"]
@@ -82,6 +84,20 @@ def binary_loss(gamma, a11, a12, a21, a22, b12, b21, inv_m1, inv_m2):
     return loss1, loss2
 
 
+def temperature_array(mixture, temperatures) -> np.ndarray:
+    """``temperatures`` as floats of shape (..., N) (:func:`granmix.mixture.real_array`),
+    or :class:`ParameterError`: a negative temperature or a wrong number of species is
+    refused by name; NaN gives NaN, as for a solver's trial values."""
+    T = real_array("temperatures", temperatures)
+    n = mixture.n_species
+    if T.ndim == 0 or T.shape[-1] != n:
+        raise ParameterError("temperatures", f"give {n} values (one per species), got "
+                                             f"shape {T.shape}")
+    if np.any(T < 0):
+        raise ParameterError("temperatures", "must be >= 0")
+    return T
+
+
 @renamed_keywords(density="number_density")
 def collisional_loss(mixture, temperatures, *, number_density=None) -> np.ndarray:
     """L_i(T): minus the collisional rate of change of T_i, shape (..., N) [energy/time].
@@ -89,7 +105,7 @@ def collisional_loss(mixture, temperatures, *, number_density=None) -> np.ndarra
     ``number_density`` overrides the number densities of the collision partners
     (used for the tracer limit, where the tracer's own density is zero).
     """
-    T = np.asarray(temperatures, dtype=float)
+    T = temperature_array(mixture, temperatures)
     return energy_loss(mixture.mass, T, pair_weight(mixture, number_density),
                        mixture.restitution)
 
@@ -97,8 +113,8 @@ def collisional_loss(mixture, temperatures, *, number_density=None) -> np.ndarra
 @renamed_keywords(density="number_density")
 def cooling_rates(mixture, temperatures, *, number_density=None) -> np.ndarray:
     """zeta_i = L_i / T_i [1/time], the collisional cooling rate of each species."""
-    return (collisional_loss(mixture, temperatures, number_density=number_density)
-            / np.asarray(temperatures))
+    T = temperature_array(mixture, temperatures)
+    return collisional_loss(mixture, T, number_density=number_density) / T
 
 
 def collision_frequency(mixture, temperatures) -> np.ndarray:
@@ -109,7 +125,7 @@ def collision_frequency(mixture, temperatures) -> np.ndarray:
     ``<|g_ij|> = sqrt(2T_i/m_i + 2T_j/m_j) Gamma((d+1)/2)/Gamma(d/2)`` the mean
     relative speed, so nu_i = sum_j chi_ij sigma_ij^(d-1) n_j pi^((d-1)/2)/Gamma(d/2) g_ij.
     """
-    T = np.asarray(temperatures, dtype=float)
+    T = temperature_array(mixture, temperatures)
     m = mixture.mass
     g2 = 2.0 * T[..., :, None] / m[..., :, None] + 2.0 * T[..., None, :] / m[..., None, :]
     # pair_weight carries K_d = pi^((d-1)/2)/(d Gamma(d/2)); the frequency needs d K_d

@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from granmix.heating import Heating
-from granmix.mixture import Mixture, ParameterError
+from granmix.mixture import Mixture, ParameterError, real_number
 from granmix.theory._balance import binary_loss, collisional_loss, energy_loss, loss_coefficients
 from granmix.theory._sonine import CLOSURE_FORMS
 
@@ -118,7 +118,16 @@ class SteadyState:
     def mixture_temperature(self):
         """T = sum_i n_i T_i / sum_i n_i [energy]."""
         n = self.mixture.number_density
-        return np.sum(n * self.temperatures, axis=-1) / np.sum(n, axis=-1)
+        with np.errstate(over="ignore", invalid="ignore"):
+            plain = np.sum(n * self.temperatures, axis=-1) / np.sum(n, axis=-1)
+            if np.all(np.isfinite(plain) | np.isnan(plain)):
+                return plain
+            # near the float maximum: in units of the largest density and temperature
+            top = np.max(self.temperatures, axis=-1, keepdims=True)
+            x = n / np.max(n, axis=-1, keepdims=True)
+            return np.where(np.isfinite(plain), plain,
+                            top[..., 0] * (np.sum(x * (self.temperatures / top), axis=-1)
+                                           / np.sum(x, axis=-1)))
 
     def to_dict(self) -> dict:
         """JSON-ready summary (single point)."""
@@ -251,18 +260,23 @@ def steady_state(mixture: Mixture, heating, *, method: str | None = None,
     SteadyState
         Never raises on non-convergence: ``success`` and ``message`` say why.
     """
+    if not isinstance(mixture, Mixture):
+        raise ParameterError("mixture", f"give a granmix.Mixture, got {type(mixture).__name__}")
     check_heating(mixture, heating)
-    if closure not in CLOSURES:
+    if not isinstance(closure, str) or closure not in CLOSURES:
         raise ParameterError(f"closure: unknown closure {closure!r}; "
                              f"choose one of {', '.join(CLOSURES)}")
     if method is None:
         method = "bracket" if _bracket_applies(mixture, heating) else "hybrid"
-    if method not in METHODS:
+    if not isinstance(method, str) or method not in METHODS:
         raise ParameterError(f"method: unknown method {method!r}; choose one of {', '.join(METHODS)}")
     if method in ("bracket", "vectorised") and not _bracket_applies(mixture, heating):
         raise ParameterError(f"method: {method!r} needs two species and a heating that does not "
                              "depend on the temperatures")
-    gaussian = METHODS[method](mixture, heating, xtol=xtol)
+    xtol = real_number("xtol", xtol)
+    if not (math.isfinite(xtol) and xtol >= 0):
+        raise ParameterError("xtol", f"must be a finite number >= 0, got {xtol!r}")
+    gaussian = METHODS[method](mixture, heating, xtol=float(xtol))
     return CLOSURES[closure](gaussian, closure)
 
 
@@ -597,7 +611,8 @@ def _scaled_power(heating, mixture, mass, shape, size):
         top = mass.max(axis=-1)
         return mass / top[:, None], np.log(top) + np.log(heating.input_per_mass)
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        power = np.broadcast_to(heating.energy_input(mixture), shape + (2,)).reshape(size, 2)
+        n = mixture.n_species
+        power = np.broadcast_to(heating.energy_input(mixture), shape + (n,)).reshape(size, n)
         top = power.max(axis=-1)
         good = np.isfinite(top) & (top > 0)
         return power / np.where(good, top, 1.0)[:, None], np.where(good, np.log(top), np.nan)

@@ -14,16 +14,21 @@ their temperature.  Time in the units of the mixture ([length], [mass],
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from granmix.errors import ParameterError
-from granmix.mixture import Mixture
-from granmix.theory._balance import collision_frequency, collisional_loss
+from granmix.heating import Heating
+from granmix.mixture import Mixture, _short, real_array, real_number
+from granmix.theory._balance import collision_frequency, collisional_loss, temperature_array
 from granmix.theory._sonine import CLOSURE_FORMS
 
 __all__ = ["Transient", "relax", "relax_to_steady", "temperature_rates", "sonine_rates"]
+
+#: the methods of :func:`scipy.integrate.solve_ivp`
+_ODE_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
 
 @dataclass(frozen=True)
@@ -82,7 +87,7 @@ def sonine_rates(mixture: Mixture, heating, temperatures, a2, form: str = "linea
 
 def temperature_rates(mixture: Mixture, heating, temperatures) -> np.ndarray:
     """dT_i/dt = FT_i - L_i at ``temperatures`` (single point) [energy/time]."""
-    T = np.asarray(temperatures, dtype=float)
+    T = temperature_array(mixture, temperatures)
     loss = collisional_loss(mixture, T, number_density=heating.partner_density(mixture))
     rate = heating.energy_input(mixture, T, loss=loss) - loss
     rate[heating.held_species(mixture.n_species)] = 0.0
@@ -112,24 +117,41 @@ def relax(mixture: Mixture, heating, initial_temperatures, *, times=None, durati
     Held species (elastic bath, tracer bath) start at, and stay at, the bath
     temperature.
     """
+    if not isinstance(mixture, Mixture):
+        raise ParameterError("mixture", f"give a granmix.Mixture, got {type(mixture).__name__}")
     if mixture.batch_shape != ():
         raise ParameterError("mixture", "relax takes a single parameter point")
-    T0 = np.array(initial_temperatures, dtype=float)
+    T0 = np.array(real_array("initial_temperatures", initial_temperatures))
     n = mixture.n_species
     if T0.shape != (n,) or np.any(~np.isfinite(T0)) or np.any(T0 <= 0):
         raise ParameterError("initial_temperatures", f"give {n} finite values > 0")
+    if not isinstance(heating, Heating):
+        raise ParameterError("heating", f"unknown mechanism {_short(heating)}")
     heating.check(mixture)
     held = heating.held_species(n)
     if held:
         T0[held] = heating.temperature
+    for name, value in (("rtol", rtol), ("atol", atol)):
+        value = real_number(name, value)
+        if not (math.isfinite(value) and value > 0):
+            raise ParameterError(name, f"must be a finite number > 0, got {value!r}")
+    if not isinstance(method, type) and (not isinstance(method, str)
+                                         or method not in _ODE_METHODS):
+        raise ParameterError("method", f"{method!r} is not a solve_ivp method; choose one "
+                                       f"of {', '.join(_ODE_METHODS)}")
+    if duration is not None:
+        duration = real_number("duration", duration)
+        if not (math.isfinite(duration) and duration > 0):
+            raise ParameterError("duration", f"must be a finite time > 0, got {duration!r}")
     if times is None:
         if duration is None:
             nu = collision_frequency(mixture, T0)
             duration = 200.0 / float(np.min(nu[mixture.number_density > 0])
                                      if np.any(mixture.number_density > 0) else np.min(nu))
         times = np.linspace(0.0, duration, 201)
-    times = np.asarray(times, dtype=float)
-    if times.ndim != 1 or np.any(np.diff(times) < 0) or times[0] < 0:
+    times = real_array("times", times)
+    if times.ndim != 1 or times.size == 0 or not np.all(np.isfinite(times)) \
+            or np.any(np.diff(times) < 0) or times[0] < 0:
         raise ParameterError("times", "must be an increasing 1-D array of times >= 0")
 
     if closure == "sonine-a3":
@@ -146,7 +168,8 @@ def relax(mixture: Mixture, heating, initial_temperatures, *, times=None, durati
         y0 = np.log(T0)
     else:
         form = CLOSURE_FORMS[closure]
-        a0 = np.zeros(n) if initial_a2 is None else np.array(initial_a2, dtype=float)
+        a0 = np.zeros(n) if initial_a2 is None else np.array(real_array("initial_a2",
+                                                                          initial_a2))
         if a0.shape != (n,) or np.any(~np.isfinite(a0)):
             raise ParameterError("initial_a2", f"give {n} finite values")
         a0[held] = 0.0
@@ -159,13 +182,42 @@ def relax(mixture: Mixture, heating, initial_temperatures, *, times=None, durati
         y0 = np.concatenate([np.log(T0), a0])
     from scipy.integrate import solve_ivp  # here: scipy.integrate imports slowly
 
-    sol = solve_ivp(rhs, (0.0, float(times[-1])), y0, t_eval=times, method=method,
-                    rtol=rtol, atol=atol)
-    T = np.exp(sol.y[:n].T) if sol.y.size else np.empty((0, n))
+    count = [0]
+
+    def bounded(t, y):
+        count[0] += 1
+        if count[0] > MAX_EVALUATIONS:
+            raise _TooLong
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            return rhs(t, y)
+
+    try:
+        sol = solve_ivp(bounded, (0.0, float(times[-1])), y0, t_eval=times, method=method,
+                        rtol=rtol, atol=atol)
+    except _TooLong:
+        none = np.empty((0, n))
+        return Transient(time=np.empty(0), temperatures=none, temperature_ratio=np.empty(0),
+                         success=False, nfev=count[0] - 1, mixture=mixture, heating=heating,
+                         a2=none, closure=closure,
+                         message=f"not integrated: more than {MAX_EVALUATIONS} evaluations "
+                                 "of the rates (initial temperatures too far from the steady "
+                                 "state for double precision, or a duration too long)")
+    with np.errstate(over="ignore", invalid="ignore"):
+        T = np.exp(sol.y[:n].T) if sol.y.size else np.empty((0, n))
+        ratio = T[:, 0] / T[:, 1] if n > 1 else np.ones(len(T))
     a2 = sol.y[n:].T if closure != "gaussian" and sol.y.size else np.zeros_like(T)
-    return Transient(time=sol.t, temperatures=T, temperature_ratio=T[:, 0] / T[:, 1],
+    return Transient(time=sol.t, temperatures=T, temperature_ratio=ratio,
                      success=bool(sol.success), message=str(sol.message), nfev=int(sol.nfev),
                      mixture=mixture, heating=heating, a2=a2, closure=closure)
+
+
+#: evaluations of the rates after which :func:`relax` gives up (a failed Transient): an
+#: integration from temperatures 1e300 apart would otherwise step for ever
+MAX_EVALUATIONS = 10**5
+
+
+class _TooLong(Exception):
+    """The integration passed MAX_EVALUATIONS."""
 
 
 def relax_to_steady(mixture: Mixture, heating, initial_temperatures, *, tol: float = 1e-9,

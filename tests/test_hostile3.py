@@ -1,0 +1,193 @@
+"""Hostile inputs and faults, round 3: the Python API, signals of sweeps and
+reproductions, the explorer.
+
+What the first two modules did not try: values of every Python and numpy kind
+(numpy scalars, 0-d arrays, bools, complex, Fraction, Decimal, text, None, masked
+arrays, ragged lists, integers beyond the float range) through every public
+builder and solver, and SIGTERM/SIGINT of ``granmix sweep`` and ``granmix
+reproduce`` mid-run, then a resume.  A bad value is a :class:`ParameterError`
+naming its parameter in one line; never a TypeError, a ValueError of numpy's, a
+ZeroDivisionError from a compiled kernel or a RuntimeWarning.
+"""
+
+from __future__ import annotations
+
+import warnings
+from decimal import Decimal
+from fractions import Fraction
+
+import numpy as np
+import pytest
+
+from granmix import (ElasticBath, EnergyInput, FreeCooling, GaussianThermostat, Mixture, Tracer,
+                     WhiteNoise, heating_from_name)
+from granmix.errors import ParameterError
+from granmix.theory import (collision_frequency, collisional_loss, cooling_rates, relax,
+                            steady_state, temperature_rates)
+
+M = Mixture.binary(2.0, restitution=0.9)
+
+
+def refused(param, call):
+    """``call()`` raises a ParameterError for ``param`` in one line, and warns nothing."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ParameterError) as info:
+            call()
+    assert info.value.param == param, str(info.value)
+    assert "\n" not in str(info.value)
+
+
+#: values numpy reads as a float by a guess, and the words of the refusal
+NOT_NUMBERS = [(True, "truth value"), (np.bool_(False), "truth value"), ("2", "text"),
+               (b"2", "text"), (2 + 1j, "complex"), (np.complex128(2), "complex"),
+               (object(), "not a number"), ({"a": 1}, "not a number"),
+               (np.ma.masked_array([1.0, 2.0], mask=[0, 1]), "masked"),
+               (np.array(["1", "2"]), "text"), (10**400, "floating-point range")]
+
+#: (parameter the error names, builder given the hostile value)
+BUILDERS = [
+    ("mass", lambda v: Mixture.create([1.0, v], restitution=0.9)),
+    ("diameter", lambda v: Mixture.create([1.0, 2.0], [1.0, v], restitution=0.9)),
+    ("number_density", lambda v: Mixture.create([1.0, 2.0], None, [1.0, v], restitution=0.9)),
+    ("alpha", lambda v: Mixture.create([1.0, 2.0], restitution=v)),
+    ("alpha", lambda v: Mixture.create([1.0, 2.0], restitution={"*": 0.9, "12": v})),
+    ("alpha12", lambda v: Mixture.binary(2.0, alpha11=0.9, alpha22=0.9, alpha12=v)),
+    ("mass_ratio", lambda v: Mixture.binary(v, restitution=0.9)),
+    ("packing", lambda v: Mixture.create([1.0, 2.0], restitution=0.9, packing=v,
+                                         correlation="bmcsl")),
+    ("chi", lambda v: Mixture.create([1.0, 2.0], restitution=0.9,
+                                     correlation=[[1.0, v], [v, 1.0]])),
+    ("noise", lambda v: WhiteNoise(v)),
+    ("temperature", lambda v: FreeCooling(v)),
+    ("temperature", lambda v: GaussianThermostat(v)),
+    ("temperature", lambda v: ElasticBath(temperature=v)),
+    ("temperature", lambda v: Tracer(temperature=v)),
+    ("power", lambda v: EnergyInput([1.0, v])),
+    ("noise", lambda v: heating_from_name("white-noise", noise=v)),
+    ("initial_temperatures", lambda v: relax(M, WhiteNoise(), [1.0, v], duration=1.0)),
+    ("temperatures", lambda v: collisional_loss(M, [1.0, v])),
+    ("xtol", lambda v: steady_state(M, WhiteNoise(), xtol=v)),
+]
+
+
+@pytest.mark.parametrize("param,build", BUILDERS, ids=[f"{p}-{i}" for i, (p, _) in
+                                                       enumerate(BUILDERS)])
+@pytest.mark.parametrize("value,words", NOT_NUMBERS,
+                         ids=[type(v).__name__ for v, _ in NOT_NUMBERS])
+def test_values_that_are_no_numbers_are_refused(param, build, value, words):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ParameterError) as info:
+            build(value)
+    assert info.value.param == param, str(info.value)
+    assert "\n" not in str(info.value)
+    # a mapping given as the whole restitution is read as pair labels, and refused so
+    assert words in info.value.reason or isinstance(value, dict), str(info.value)
+
+
+#: numbers of other kinds read as the float they are: the same answer as the float
+NUMBERS = [np.float32(2.0), np.array(2.0), Fraction(2, 1), Decimal("2"), np.int8(2), 2,
+           np.float64(2.0)]
+
+
+@pytest.mark.parametrize("value", NUMBERS, ids=[type(v).__name__ for v in NUMBERS])
+def test_numbers_of_every_kind_give_the_float_answer(value):
+    expect = steady_state(Mixture.create([1.0, 2.0], restitution=0.9), WhiteNoise(2.0))
+    got = [steady_state(Mixture.create([1.0, value], restitution=0.9), WhiteNoise(2.0)),
+           steady_state(Mixture.binary(value, restitution=0.9), WhiteNoise(value)),
+           steady_state(Mixture.create([1.0, 2.0], restitution=0.9), WhiteNoise(value))]
+    for res in got:
+        assert res.success
+        np.testing.assert_array_equal(res.temperatures, expect.temperatures)
+
+
+#: (parameter named, call) for shapes, types and structures no builder can read
+SHAPES = [
+    ("mass", lambda: Mixture.create([1.0, [2.0, 3.0]], restitution=0.9)),
+    ("diameter", lambda: Mixture.create([1.0, 2.0], [1.0, [2.0]], restitution=0.9)),
+    ("chi", lambda: Mixture.create([1.0, 2.0], restitution=0.9, correlation=["bmcsl"])),
+    ("chi", lambda: Mixture.create(np.ones((3, 2)), restitution=0.9,
+                                   correlation=np.ones((4, 2, 2)))),
+    ("mass_ratio", lambda: Mixture.binary([2.0, 3.0], diameter_ratio=[1.0, 2.0, 3.0])),
+    ("alpha", lambda: Mixture.create([1.0, 2.0], restitution={"*": "abc"})),
+    ("alpha", lambda: Mixture.create([1.0, 2.0], restitution={"*": 0.9, "12": np.nan})),
+    ("mass", lambda: Mixture(mass="ab", diameter=[1.0, 1.0], number_density=[1.0, 1.0],
+                             restitution=np.eye(2))),
+    ("diameter", lambda: M.replace(mass=np.ones(3))),
+    ("dim", lambda: M.replace(dim=True)),
+    ("dim", lambda: Mixture.create([1.0, 2.0], dim=np.ma.masked_array([1, 2], mask=[0, 1]))),
+    ("foo", lambda: M.replace(foo=1)),
+    ("index", lambda: Mixture.binary([2.0, 3.0], restitution=0.9).point(5)),
+    ("index", lambda: M.point(0)),
+    ("index", lambda: Mixture.binary([2.0, 3.0], restitution=0.9).point(slice(None))),
+    ("power", lambda: EnergyInput([[1.0, 2.0], [1.0, 2.0]])),
+    ("power", lambda: steady_state(M, EnergyInput(lambda T: np.ones(3)))),
+    ("power", lambda: steady_state(M, EnergyInput(lambda T: "x"))),
+    ("heating", lambda: heating_from_name(["white-noise"])),
+    ("closure", lambda: steady_state(M, WhiteNoise(), closure=["sonine"])),
+    ("method", lambda: steady_state(M, WhiteNoise(), method=["hybrid"])),
+    ("xtol", lambda: steady_state(M, WhiteNoise(), xtol=-1.0)),
+    ("xtol", lambda: steady_state(M, WhiteNoise(), xtol=np.nan)),
+    ("mixture", lambda: steady_state({"mass": [1, 2]}, WhiteNoise())),
+    ("mixture", lambda: relax(None, WhiteNoise(), [1.0, 1.0])),
+    ("temperatures", lambda: temperature_rates(M, WhiteNoise(), [-1.0, 1.0])),
+    ("temperatures", lambda: cooling_rates(M, [1.0])),
+    ("temperatures", lambda: collision_frequency(M, [-1.0, 1.0])),
+]
+
+
+@pytest.mark.parametrize("param,call", SHAPES, ids=[f"{p}-{i}" for i, (p, _) in
+                                                    enumerate(SHAPES)])
+def test_unreadable_structures_are_refused_by_name(param, call):
+    refused(param, call)
+
+
+#: results near the float range and the compiled kernels' edges: an answer or a
+#: failure with its reason, never an exception or a RuntimeWarning
+EDGES = [
+    lambda: steady_state(Mixture.binary(1e300, restitution=0.9), WhiteNoise(), closure="sonine"),
+    lambda: steady_state(Mixture.binary(1e300, restitution=0.9), Tracer(), closure="sonine-full"),
+    lambda: steady_state(Mixture.create([1.0, 2.0], [1e308, 1.0], restitution=0.9), WhiteNoise()),
+    lambda: steady_state(M, FreeCooling(1e308)),
+    lambda: steady_state(M, Tracer(temperature=1e308)),
+    lambda: steady_state(M, FreeCooling(2**70)),
+    lambda: steady_state(Mixture.create([1.0, 2.0, 4.0], restitution=0.8),
+                         EnergyInput([1.0, 1.0, 1.0])),
+    lambda: steady_state(Mixture.create(np.arange(1.0, 7.0), restitution=0.85),
+                         EnergyInput(np.ones(6)), closure="sonine-a3"),
+]
+
+
+@pytest.mark.parametrize("call", EDGES, ids=[str(i) for i in range(len(EDGES))])
+def test_edges_are_an_answer_or_a_reason(call):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        res = call()
+        res.to_dict(), res.to_xarray(), res.to_dataframe(), res.mixture_temperature
+    if res.success:
+        assert np.all(np.isfinite(res.temperatures)) and np.all(res.temperatures > 0)
+    else:
+        assert np.isnan(res.temperature_ratio) and res.message
+
+
+def test_packing_near_the_float_maximum_is_refused_without_a_warning():
+    refused("packing", lambda: Mixture.create([1.0, 2.0], restitution=0.9, packing=1e308,
+                                              correlation="bmcsl"))
+
+
+def test_mixture_temperature_near_the_float_maximum():
+    # FreeCooling's temperature is the mixture temperature by definition
+    res = steady_state(M, FreeCooling(1e308))
+    assert res.success and res.mixture_temperature == pytest.approx(1e308, rel=1e-12)
+    assert steady_state(M, FreeCooling(1.0)).mixture_temperature == pytest.approx(1.0,
+                                                                                   rel=1e-14)
+
+
+def test_energy_input_of_many_species_is_sized_by_the_mixture():
+    # three species under constant inputs: the hybrid solver took the input as two
+    mix = Mixture.create([1.0, 2.0, 4.0], restitution=0.8)
+    res = steady_state(mix, EnergyInput([1.0, 2.0, 3.0]))
+    assert res.success
+    np.testing.assert_allclose(collisional_loss(mix, res.temperatures), [1.0, 2.0, 3.0],
+                               rtol=1e-8)
