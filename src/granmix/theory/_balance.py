@@ -114,7 +114,9 @@ def collisional_loss(mixture, temperatures, *, number_density=None) -> np.ndarra
 def cooling_rates(mixture, temperatures, *, number_density=None) -> np.ndarray:
     """zeta_i = L_i / T_i [1/time], the collisional cooling rate of each species."""
     T = temperature_array(mixture, temperatures)
-    return collisional_loss(mixture, T, number_density=number_density) / T
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        # beyond the float range (T_i subnormal next to a hot partner): +-inf, no warning
+        return collisional_loss(mixture, T, number_density=number_density) / T
 
 
 def collision_frequency(mixture, temperatures) -> np.ndarray:

@@ -154,6 +154,8 @@ def relax(mixture: Mixture, heating, initial_temperatures, *, times=None, durati
             or np.any(np.diff(times) < 0) or times[0] < 0:
         raise ParameterError("times", "must be an increasing 1-D array of times >= 0")
 
+    if not isinstance(closure, str):
+        raise ParameterError("closure", f"give a closure's name, got {_short(closure)}")
     if closure == "sonine-a3":
         raise ParameterError("closure", "relax does not integrate the a3 closure; "
                                         f"choose one of {', '.join(CLOSURE_FORMS)}")
@@ -206,8 +208,14 @@ def relax(mixture: Mixture, heating, initial_temperatures, *, times=None, durati
         T = np.exp(sol.y[:n].T) if sol.y.size else np.empty((0, n))
         ratio = T[:, 0] / T[:, 1] if n > 1 else np.ones(len(T))
     a2 = sol.y[n:].T if closure != "gaussian" and sol.y.size else np.zeros_like(T)
+    success, message = bool(sol.success), str(sol.message)
+    if success and not (np.all(np.isfinite(T)) and np.all(T > 0)):
+        success = False
+        message = ("the temperatures left the floating-point range (a duration or initial "
+                   "temperatures too large for double precision); the values past it are "
+                   "not a result")
     return Transient(time=sol.t, temperatures=T, temperature_ratio=ratio,
-                     success=bool(sol.success), message=str(sol.message), nfev=int(sol.nfev),
+                     success=success, message=message, nfev=int(sol.nfev),
                      mixture=mixture, heating=heating, a2=a2, closure=closure)
 
 
