@@ -191,3 +191,178 @@ def test_energy_input_of_many_species_is_sized_by_the_mixture():
     assert res.success
     np.testing.assert_allclose(collisional_loss(mix, res.temperatures), [1.0, 2.0, 3.0],
                                rtol=1e-8)
+
+
+def test_relax_far_from_the_steady_state_is_bounded():
+    # T1 = 1e-300 next to T2 = 1: the rates of ln T1 are 1e300, the integration would
+    # step for ever; it gives up after MAX_EVALUATIONS with the reason
+    import time
+
+    from granmix.theory import _transient
+
+    start = time.monotonic()
+    old, _transient.MAX_EVALUATIONS = _transient.MAX_EVALUATIONS, 2000
+    try:
+        res = relax(M, WhiteNoise(), [1e-300, 1.0], duration=1.0)
+    finally:
+        _transient.MAX_EVALUATIONS = old
+    assert not res.success and "more than 2000 evaluations" in res.message
+    assert res.temperatures.shape == (0, 2) and time.monotonic() - start < 30
+    ok = relax(M, WhiteNoise(), [1.0, 1.0], duration=1.0)
+    assert ok.success and ok.nfev < 2000
+
+
+@pytest.mark.parametrize("kw,param", [({"duration": -1.0}, "duration"),
+                                      ({"duration": np.inf}, "duration"),
+                                      ({"times": []}, "times"), ({"times": [0.0, np.nan]}, "times"),
+                                      ({"method": "Newton"}, "method"), ({"rtol": -1.0}, "rtol"),
+                                      ({"atol": "x"}, "atol"),
+                                      ({"closure": "sonine", "initial_a2": ["a", "b"]},
+                                       "initial_a2")])
+def test_relax_options_are_checked(kw, param):
+    refused(param, lambda: relax(M, WhiteNoise(), [1.0, 1.0], **kw))
+
+
+def test_relax_of_one_species():
+    res = relax(Mixture.create([1.0], restitution=0.9), WhiteNoise(), [1.0], duration=1.0)
+    assert res.success and np.all(res.temperature_ratio == 1.0)
+
+
+# ------------------------------------------------------- signals mid-run
+def test_a_signal_inside_numba_callbacks_is_delivered_again(monkeypatch):
+    # numba calls back into Python (to unpickle constants) from compiled code; an
+    # exception raised there by a signal handler became a SystemError traceback
+    import signal
+    import time
+    from types import SimpleNamespace
+
+    from granmix import _procs
+
+    old = signal.getsignal(signal.SIGTERM)
+    try:
+        _procs.interrupt_on_signals()
+        inside = SimpleNamespace(f_code=SimpleNamespace(
+            co_filename=f"/site-packages/numba/core/serialize.py"))
+        assert _procs._interrupt(signal.SIGTERM, inside) is None  # deferred, not raised
+        with pytest.raises(_procs.Terminated):
+            for _ in range(500):
+                time.sleep(0.01)  # the signal comes again, here, outside numba
+    finally:
+        signal.signal(signal.SIGTERM, old)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    with pytest.raises(KeyboardInterrupt):
+        _procs._interrupt(signal.SIGINT, None)
+
+
+SIGNAL_SPEC = """title = "signals"
+[mixture]
+alpha = 0.9
+[axes]
+mass_ratio = [1.0, 2.0, 3.0, 4.0]
+[compute]
+theory = true
+dsmc = {particles = 2000, collisions = 20, seed = 5}
+"""
+TIMING = ("wall_seconds", "collisions_per_second")
+
+
+def _granmix(args, cwd, signum=None, ready=None):
+    import subprocess
+    import sys
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "granmix", *args], cwd=cwd,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    if signum is not None:
+        deadline = time.monotonic() + 300
+        while proc.poll() is None and not ready() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert proc.poll() is None, "the run ended before the signal"
+        proc.send_signal(signum)
+    _, err = proc.communicate(timeout=600)
+    return proc.returncode, err.decode()
+
+
+def _without_timings(folder):
+    import csv
+
+    import xarray as xr
+
+    with open(folder / "r.csv", newline="") as fh:
+        rows = [{k: v for k, v in row.items() if not k.endswith(TIMING)}
+                for row in csv.DictReader(fh)]
+    with xr.open_dataset(folder / "r.nc", engine="h5netcdf") as ds:
+        data = ds.load()
+    return rows, data.drop_vars([v for v in data.variables if str(v).endswith(TIMING)])
+
+
+def _signal_status(signum):
+    import signal
+
+    return 128 + signal.SIGTERM if signum == signal.SIGTERM else 130
+
+
+def _sweep_signal(tmp_path, signum):
+    ref, run = tmp_path / "ref", tmp_path / "run"
+    args = ["sweep", "s.toml", "--out", "r.nc", "--csv", "-q", "--workers", "1"]
+    for folder in (ref, run):
+        folder.mkdir()
+        (folder / "s.toml").write_text(SIGNAL_SPEC)
+    assert _granmix(args, ref)[0] == 0
+    code, err = _granmix(args, run, signum,
+                         lambda: any((run / "r.nc.points").glob("dsmc-*.json")))
+    assert code == _signal_status(signum), err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert "run the same command again to resume" in err
+    assert not (run / "r.nc").exists() and not (run / "r.csv").exists()
+    assert not [p for p in run.rglob("*") if ".tmp" in p.name]
+    kept = list((run / "r.nc.points").glob("dsmc-*.json"))
+    assert kept, "the store lost the finished points"
+    code, err = _granmix(args, run)
+    assert code == 0, err
+    rows, data = _without_timings(run)
+    rows_ref, data_ref = _without_timings(ref)
+    assert rows == rows_ref and data.identical(data_ref)
+
+
+def test_sweep_sigterm_mid_run_resumes_to_the_same_results(tmp_path):
+    import signal
+
+    _sweep_signal(tmp_path, signal.SIGTERM)
+
+
+@pytest.mark.slow
+def test_sweep_sigint_mid_run_resumes_to_the_same_results(tmp_path):
+    import signal
+
+    _sweep_signal(tmp_path, signal.SIGINT)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signame", ["SIGTERM", "SIGINT"])
+def test_reproduce_signal_mid_run_resumes_to_the_same_figures(tmp_path, signame):
+    # --quick: theory everywhere and three tiny DSMC points, the smallest reproduction;
+    # report.md says how many points came from the cache and how long each step took,
+    # every figure (PNG, PDF, CSV) is the same bytes
+    import signal
+
+    signum = getattr(signal, signame)
+    ref, run = tmp_path / "ref", tmp_path / "run"
+    args = ["reproduce", "--quick", "--out", "out", "--cache", "cache", "--workers", "1",
+            "--no-progress"]
+    for folder in (ref, run):
+        folder.mkdir()
+    assert _granmix(args, ref)[0] == 0
+    code, err = _granmix(args, run, signum, lambda: any((run / "cache").rglob("*.json")))
+    assert code == _signal_status(signum), err
+    assert "Traceback" not in err and err.strip().splitlines()[-1] in (
+        "Terminated (SIGTERM).", "Aborted.")
+    assert not [p for p in run.rglob("*") if ".tmp" in p.name]
+    assert not (run / "out" / "report.md").exists()
+    code, err = _granmix(args, run)
+    assert code == 0, err
+    figures = sorted(p.relative_to(ref) for p in (ref / "out").rglob("*")
+                     if p.is_file() and p.name != "report.md")
+    assert figures
+    for name in figures:
+        assert (run / name).read_bytes() == (ref / name).read_bytes(), name

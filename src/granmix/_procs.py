@@ -18,7 +18,8 @@ import time
 import warnings
 
 __all__ = ["exit_with_parent", "worker_initializer", "available_cores", "checked_workers",
-           "available_memory", "check_fits", "format_bytes"]
+           "available_memory", "check_fits", "format_bytes", "Terminated",
+           "interrupt_on_signals"]
 
 #: exit status of a worker whose parent died
 ORPHAN_EXIT = 75
@@ -52,6 +53,39 @@ def worker_initializer() -> None:
     workers) and exit when the parent dies."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     exit_with_parent()
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program is, so that it unwinds as after Ctrl-C (locks
+    released, temporary files removed, the last checkpoint kept)."""
+
+
+#: code a signal handler must not raise in: numba's Python callbacks from compiled code
+#: (its constants are unpickled through one), which would turn the interrupt into a chain
+#: of SystemErrors, that ``except Exception`` handlers catch as if a point had failed
+_NO_RAISE_IN = (f"{os.sep}numba{os.sep}",)
+
+#: seconds after which a signal that arrived in such a callback is delivered again
+REDELIVER_SECONDS = 0.02
+
+
+def _interrupt(signum, frame):
+    if frame is not None and any(part in frame.f_code.co_filename for part in _NO_RAISE_IN):
+        timer = threading.Timer(REDELIVER_SECONDS, os.kill, (os.getpid(), signum))
+        timer.daemon = True
+        timer.start()
+        return
+    raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
+def interrupt_on_signals() -> None:
+    """SIGTERM raises :class:`Terminated` and SIGINT :class:`KeyboardInterrupt` where the
+    main thread is, as the command line wants them, except inside numba's callbacks
+    into Python: there the signal is delivered again ``REDELIVER_SECONDS`` later, once
+    the compiled code has returned (a raise there is a SystemError traceback)."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _interrupt)
+        signal.signal(signal.SIGINT, _interrupt)
 
 
 def available_cores() -> int:

@@ -14,6 +14,7 @@ import click
 from granmix import __version__
 from granmix.errors import NoSteadyStateError, ParameterError
 from granmix._labels import RENAMED, RenamedWarning, cli_option, warn_renamed
+from granmix._procs import Terminated, interrupt_on_signals
 
 #: sub-command name -> "module:attribute"
 COMMANDS = {
@@ -94,25 +95,14 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
         pass
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised where the program is, so that it unwinds as after Ctrl-C (locks
-    released, temporary files removed, the last checkpoint kept)."""
-
-
-def _terminate(signum, frame):
-    raise Terminated()
-
-
 def main(argv=None):
     """Console entry point: run the CLI, turning parameter errors into exit 2."""
     import signal
-    import threading
     import warnings
 
     warnings.showwarning = _one_line_warning
     warnings.simplefilter("default", RenamedWarning)
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _terminate)
+    interrupt_on_signals()
     try:
         cli.main(args=argv, prog_name="granmix", standalone_mode=False)
     except click.exceptions.Abort as exc:

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import signal
 import sys
 from pathlib import Path
 
 import click
 
 from granmix.mixture import ParameterError
+from granmix._procs import Terminated
 
 
 @click.command()
@@ -74,10 +76,11 @@ def sweep(spec, out, csv, workers, scheduler, scheduler_file, connect_timeout, f
                        force=force,
                        progress=progress and not quiet, csv=csv,
                        engine=engine or DEFAULT_ENGINE, log=say)
-    except KeyboardInterrupt:
-        click.echo("Interrupted: finished points are kept; run the same command again to "
+    except KeyboardInterrupt as exc:
+        how = "Terminated (SIGTERM)" if isinstance(exc, Terminated) else "Interrupted"
+        click.echo(f"{how}: finished points are kept; run the same command again to "
                    "resume.", err=True)
-        sys.exit(130)
+        sys.exit(128 + signal.SIGTERM if isinstance(exc, Terminated) else 130)
     n_dsmc = int(ds["dsmc_done"].sum()) if "dsmc_done" in ds else 0
     if "dsmc_success" in ds:
         failed = int((ds["dsmc_done"] & ~ds["dsmc_success"]).sum())
