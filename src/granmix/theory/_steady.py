@@ -623,7 +623,21 @@ def _result(mixture, heating, method, shape, T, zeta, ok, messages, nfev, nit, r
         with np.errstate(invalid="ignore"):
             # one species: gamma = 1 by definition
             ratio = T[..., 0] / T[..., 1] if T.shape[-1] > 1 else np.ones(shape)
-    # no steady state: no ratio (NaN, with the reason in ``message``), never a number
+    # a root whose temperatures leave the float range (masses 1e308 and 1e-308): no answer
+    with np.errstate(invalid="ignore"):
+        finite = (np.all(np.isfinite(T) & (T > 0), axis=-1) & np.isfinite(ratio)
+                  & np.all(np.isfinite(zeta), axis=-1))
+    lost = np.asarray(ok, dtype=bool) & ~finite
+    if np.any(lost):
+        ok = np.asarray(ok, dtype=bool) & finite
+        messages = np.where(lost, _MESSAGES["out of range"], np.asarray(messages, dtype=object))
+        T = np.where(lost[..., None], np.nan, T)
+        zeta = np.where(lost[..., None], np.nan, zeta)
+    # no steady state: no ratio (NaN, with the reason in ``message``), never a number,
+    # and no infinite temperature either
+    failed = ~np.asarray(ok, dtype=bool)[..., None]
+    T = np.where(failed & ~np.isfinite(T), np.nan, T)
+    zeta = np.where(failed & ~np.isfinite(zeta), np.nan, zeta)
     ratio = np.where(ok, ratio, np.nan)
     # one rule whatever the batch shape: every field is a numpy array of the batch
     # shape, 0-d for a single point (float(), bool(), str() and formatting work on it)

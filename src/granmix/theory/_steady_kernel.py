@@ -34,7 +34,7 @@ FOUND, NO_ROOT, SEVERAL, NOT_CONVERGED, WEIGHTS, NOTHING, OUT_OF_RANGE = range(7
 _EPS = np.finfo(float).eps
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _losses(gamma, a11, a12, a21, a22, b12, b21, inv_m1, inv_m2):
     """(L_1, L_2) at T1 = gamma, T2 = 1 (scaled units)."""
     g11 = 4.0 * gamma * inv_m1
@@ -47,7 +47,7 @@ def _losses(gamma, a11, a12, a21, a22, b12, b21, inv_m1, inv_m2):
     return loss1, loss2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _residual(u, co, f1, f2, kind, solved, gamma=-1.0):
     if gamma < 0.0:
         gamma = math.exp(u)
@@ -66,7 +66,7 @@ def _residual(u, co, f1, f2, kind, solved, gamma=-1.0):
     return res / scale
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _sign(x):
     if x > 0.0:
         return 1
@@ -77,7 +77,7 @@ def _sign(x):
     return 2  # NaN: neither a sign change nor a zero
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _root(scan, scan_gamma, vals, signs, co, f1, f2, kind, solved, xtol, max_iter):
     """(u, number of roots, converged, evaluations, iterations) for one point."""
     ns = scan.shape[0]
@@ -168,7 +168,7 @@ def _root(scan, scan_gamma, vals, signs, co, f1, f2, kind, solved, xtol, max_ite
 BLOCK = 4096
 
 
-@njit(cache=True, parallel=True, nogil=True)
+@njit(cache=True, parallel=True, nogil=True, error_model="numpy")
 def solve_binary(scan, mass, log_w, alpha, power, log_p, x, log_t, kind, solved, tracer, xtol,
                  max_iter):
     """Every point: (gamma, T (size, 2), zeta (size, 2), code, nfev, nit).
@@ -195,7 +195,7 @@ def solve_binary(scan, mass, log_w, alpha, power, log_p, x, log_t, kind, solved,
     return gamma_out, T, zeta, code, nfev, nit
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _block(start, stop, scan, scan_gamma, mass, log_w, alpha, power, log_p, x, log_t, kind,
            solved, tracer, xtol, max_iter, gamma_out, T, zeta, code, nfev, nit):
     """The points start..stop-1 of :func:`solve_binary`, written into its outputs."""
