@@ -26,7 +26,7 @@ from granmix.dsmc import _kernels as K
 from granmix.dsmc._engine import (HIST_BINS, HIST_WIDTH, RECORD_STEPS, Config, Replica,
                                   check_config)
 from granmix.heating import Heating
-from granmix.mixture import Mixture, ParameterError
+from granmix.mixture import Mixture, ParameterError, real_array
 
 __all__ = ["simulate", "DSMCResult", "RunInfo", "Series", "Distribution", "DEFAULT_BURN_IN", "DEFAULT_STEP",
            "WHITE_NOISE_LOSS_PER_STEP", "default_step",
@@ -607,7 +607,7 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
     _check_memory(mixture, particles, float(collisions) / workers, burn, float(step),
                   float(samples), workers)
     init = None if initial_temperatures is None else tuple(
-        float(x) for x in np.asarray(initial_temperatures, dtype=float).ravel())
+        float(x) for x in real_array("initial_temperatures", initial_temperatures).ravel())
     cfgs = [Config(mixture=mixture, heating=heating, particles=particles,
                    collisions=float(collisions) / workers, burn_in=burn, step=float(step),
                    samples=float(samples), seed=seed, replica=k, initial_temperatures=init,
@@ -619,6 +619,7 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
     _check_memory(mixture, particles, float(collisions) / workers, burn, float(step),
                   float(samples), workers)
     check_config(cfgs[0])  # validate everything here, before any process starts
+    check_speed_range(mixture, heating, init)
     paths = [None if checkpoint is None else replica_checkpoint_path(checkpoint, k, workers)
              for k in range(workers)]
     locks = [_checkpoint_lock(path, cfg, resume, force) for path, cfg in zip(paths, cfgs)
@@ -651,6 +652,41 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
         result = dataclasses.replace(result, success=False, message=no_steady,
                                      messages=result.messages + (no_steady,))
     return result
+
+
+#: squared thermal speeds T_i/m_i an engine run holds: the engines compute in the units
+#: given, and their fourth moments (v^4 summed over up to 1e9 particles) must stay finite
+SPEED2_RANGE = (1e-100, 1e100)
+
+
+def check_speed_range(mixture, heating, initial_temperatures=None) -> None:
+    """Refuse a run whose thermal speeds leave :data:`SPEED2_RANGE` (one line naming the
+    parameter that sets them): the estimators' moments would overflow, or the time step
+    underflow, in the units given."""
+    if initial_temperatures is not None:
+        t0, param = np.asarray(initial_temperatures, dtype=float), "initial_temperatures"
+        if t0.shape != mixture.mass.shape or not np.all(np.isfinite(t0) & (t0 > 0)):
+            return  # the engine's own check refuses these
+    else:
+        from granmix.theory import steady_state
+
+        try:
+            res = steady_state(mixture, heating) if heating is not None else None
+        except (ValueError, ArithmeticError):
+            res = None
+        if res is None or not bool(np.all(res.success)):
+            return  # the engine starts at T_i = 1 (or the bath's) and says what it finds
+        t0 = np.asarray(res.temperatures, dtype=float)
+        param = next((name for name in ("noise", "temperature") if hasattr(heating, name)),
+                     "mass")
+    with np.errstate(over="ignore", under="ignore", divide="ignore"):
+        speed2 = t0 / mixture.mass
+    low, high = SPEED2_RANGE
+    if not (np.all(speed2 >= low) and np.all(speed2 <= high)):
+        raise ParameterError(param, f"thermal speeds^2 T_i/m_i of {np.min(speed2):.3g} to "
+                                    f"{np.max(speed2):.3g}: the engines compute in the units "
+                                    f"given and hold {low:g} to {high:g}; rescale the masses "
+                                    "or the heating")
 
 
 def _no_steady_state(mixture, heating) -> str:

@@ -13,13 +13,14 @@ from granmix.dsmc import _estimators as E
 from granmix.dsmc._engine import HIST_BINS, HIST_WIDTH, RECORD_STEPS
 from granmix.dsmc import DSMCResult, RunInfo
 from granmix.dsmc._run import (PROCESS_BYTES, _check_memory, _check_number, _checkpoint_lock,
+                               check_speed_range,
                                _run_parallel, _run_replica, check_run_arguments,
                                progress_reporter, replica_checkpoint_path, stationarity)
 from granmix.md import _kernels as K
 from granmix.md._engine import (FORMAT, FORMAT_VERSION, GR_BINS, GR_WIDTH, Config, Replica,
                                 checkpoint_header, old_format_message,
                                 record_columns)
-from granmix.mixture import Mixture, ParameterError, sphere_volume
+from granmix.mixture import Mixture, ParameterError, real_array, sphere_volume
 
 __all__ = ["simulate", "MDResult", "DEFAULT_BURN_IN", "DEFAULT_STEP", "HOMOGENEITY_LIMIT",
            "KICKS_PER_LOSS", "default_kicks", "memory_estimate"]
@@ -232,7 +233,7 @@ resume, progress, samples, initial_temperatures :
     particles, seed, workers = int(particles), int(seed), int(workers)
     burn = DEFAULT_BURN_IN if burn_in is None else float(burn_in)
     init = None if initial_temperatures is None else tuple(
-        float(x) for x in np.asarray(initial_temperatures, dtype=float).ravel())
+        float(x) for x in real_array("initial_temperatures", initial_temperatures).ravel())
     cfgs = [Config(mixture=mixture, heating=heating, particles=particles,
                    collisions=float(collisions) / workers, burn_in=burn, step=float(step),
                    samples=float(samples), seed=seed, replica=k, initial_temperatures=init,
@@ -247,6 +248,7 @@ resume, progress, samples, initial_temperatures :
     if not events < 2.0**62:
         raise ParameterError("collisions", f"{events:.3g} collisions per replica cannot be "
                                            "counted (at most 2^62); use a shorter run")
+    check_speed_range(mixture, heating, init)
     Replica(cfgs[0])  # validate everything here, before any process starts
     paths = [None if checkpoint is None else replica_checkpoint_path(checkpoint, k, workers)
              for k in range(workers)]
