@@ -366,3 +366,75 @@ def test_reproduce_signal_mid_run_resumes_to_the_same_figures(tmp_path, signame)
     assert figures
     for name in figures:
         assert (run / name).read_bytes() == (ref / name).read_bytes(), name
+
+
+# ---------------------------------------------------------------- engines
+#: (parameter named, call): the engines compute in the units given, so that speeds
+#: beyond 1e+-50 overflow their moments (a warning) or underflow their step (a
+#: ZeroDivisionError, or a run that never ends for T = 1e308)
+ENGINES = [
+    ("noise", lambda sim: sim(M, WhiteNoise(1e-300))),
+    ("noise", lambda sim: sim(M, WhiteNoise(1e300))),
+    ("temperature", lambda sim: sim(M, FreeCooling(1e300))),
+    ("initial_temperatures", lambda sim: sim(M, WhiteNoise(), initial_temperatures=[1e308, 1e308])),
+    ("initial_temperatures", lambda sim: sim(M, WhiteNoise(), initial_temperatures=["1", "1"])),
+    ("initial_temperatures", lambda sim: sim(M, WhiteNoise(), initial_temperatures=[True, 1.0])),
+]
+
+
+@pytest.mark.parametrize("engine", ["dsmc", "md"])
+@pytest.mark.parametrize("param,call", ENGINES, ids=[f"{p}-{i}" for i, (p, _) in
+                                                     enumerate(ENGINES)])
+def test_engine_runs_outside_the_float_range_are_refused(engine, param, call):
+    import functools
+
+    from granmix.dsmc import simulate as dsmc
+    from granmix.md import simulate as md
+
+    if engine == "md":
+        mix = Mixture.create([1.0, 2.0], restitution=0.9, packing=0.1, correlation="bmcsl")
+
+        def sim(_mix, heating, **kw):
+            return md(mix, heating, particles=200, collisions=4, burn_in=1, **kw)
+    else:
+        sim = functools.partial(dsmc, particles=200, collisions=4, burn_in=1)
+    refused(param, lambda: call(sim))
+
+
+def test_engine_speed_range_keeps_ordinary_runs():
+    from granmix.dsmc import simulate
+
+    loud = simulate(M, WhiteNoise(1e100), particles=200, collisions=4, burn_in=1, seed=2)
+    base = simulate(M, WhiteNoise(1.0), particles=200, collisions=4, burn_in=1, seed=2)
+    assert loud.temperature_ratio == pytest.approx(base.temperature_ratio, rel=1e-10)
+
+
+# --------------------------------------------------------------- explorer
+EXPLORE = [
+    ({"mass": ",".join(["1"] * 51), "alpha": "0.9"}, "mass", "at most 50"),
+    ({"mass": "1e308,1e-308", "alpha": "0.9", "x": "mass-ratio"}, "mass", "leaves the axis"),
+]
+
+
+@pytest.mark.parametrize("query,field,words", EXPLORE, ids=[w for _, _, w in EXPLORE])
+def test_explorer_refuses_curves_it_cannot_draw(query, field, words):
+    import json
+    import urllib.error
+    import urllib.parse
+    import urllib.request
+
+    from granmix.explore import create_app
+    from granmix.explore._server import running
+
+    with running(create_app()) as url:
+        for path in ("api/curve", "api/curve.csv"):
+            with pytest.raises(urllib.error.HTTPError) as info:
+                urllib.request.urlopen(url + path + "?" + urllib.parse.urlencode(query),
+                                       timeout=60)
+            assert info.value.code == 422
+            body = info.value.read().decode()
+            if path == "api/curve":
+                errors = json.loads(body)["errors"]
+                assert list(errors) == [field] and words in errors[field]
+            else:
+                assert words in body and len(body.strip().splitlines()) == 1

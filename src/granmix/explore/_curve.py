@@ -112,6 +112,11 @@ def _range(point: Point, x0: float):
         default = (min(0.005 * cp, x0), max(0.9 * cp, x0) if high == np.inf else 0.95 * high)
     else:
         default = (0.0, 1.0)
+    if not (low < x0 < high or (x0 == low and not open_low) or (x0 == high and not open_high)):
+        # the point itself (a mass ratio 1e-308/1e308 underflows to 0): no default range
+        field = {"mass-ratio": "mass", "diameter-ratio": "diameter"}.get(axis, "x")
+        raise FieldError(field, f"{field}: the point's {axis} {x0:g} leaves the axis' range; "
+                                "choose values whose ratio a float holds")
     given = point.xrange
     lo = default[0] if given[0] is None else given[0]
     hi = default[1] if given[1] is None else given[1]

@@ -34,11 +34,14 @@ __all__ = ["ExploreCase", "Jobs", "Limits", "dsmc_request"]
 
 @dataclass(frozen=True)
 class Limits:
-    """Sizes a server accepts: particles per run and particles x collisions per particle."""
+    """Sizes a server accepts: particles per run, particles x collisions per particle, and
+    species of a curve."""
 
     max_particles: int = 200_000
     max_collisions: float = 1e8  # total collisions of a run (particles x collisions per particle)
     min_particles: int = 100
+    #: species of a curve: 200 equal ones took 40 s on 2 busy cores, 50 under 2 s
+    max_species: int = 50
 
 
 @dataclass(frozen=True)

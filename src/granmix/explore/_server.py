@@ -62,9 +62,15 @@ def _errors(exc: Exception, status: int = 422) -> Response:
     return _json({"ok": False, "errors": {field: str(exc)}}, status)
 
 
-def _point(request: Request):
+def _point(request: Request, limits: Limits):
     query = {k: v for k, v in request.query_params.items()}
-    return build_point(parse_state(query)), query
+    state = parse_state(query)
+    species = len(state.mass.split(","))
+    if species > limits.max_species:
+        # a curve solves ~200 points of the N-species balance while the request waits
+        raise FieldError("mass", f"mass: {species} species; the explorer draws at most "
+                                 f"{limits.max_species} (granmix ratio takes more)")
+    return build_point(state), query
 
 
 def _curve_payload(point) -> dict:
@@ -93,18 +99,19 @@ def create_app(cache_dir=None, limits: Limits = Limits()) -> Starlette:
                       "defaults": {**to_query(default), "alpha": default.alpha},
                       "limits": {"max_particles": limits.max_particles,
                                  "min_particles": limits.min_particles,
-                                 "max_collisions": limits.max_collisions}})
+                                 "max_collisions": limits.max_collisions,
+                                 "max_species": limits.max_species}})
 
     def curve(request: Request):
         try:
-            point, _ = _point(request)
+            point, _ = _point(request, limits)
             return _json(_curve_payload(point))
         except ParameterError as exc:
             return _errors(exc)
 
     def curve_csv(request: Request):
         try:
-            point, _ = _point(request)
+            point, _ = _point(request, limits)
             data = compute_curve(point)
         except ParameterError as exc:
             return Response(f"error: {exc}\n", status_code=422, media_type="text/plain")
@@ -120,7 +127,7 @@ def create_app(cache_dir=None, limits: Limits = Limits()) -> Starlette:
 
     def dsmc_start(request: Request):
         try:
-            point, query = _point(request)
+            point, query = _point(request, limits)
             job = jobs.start(query.get("page", ""), point, query)
         except FieldError as exc:
             return _errors(exc, 409 if "already runs" in str(exc) else 422)
