@@ -379,6 +379,9 @@ ENGINES = [
     ("initial_temperatures", lambda sim: sim(M, WhiteNoise(), initial_temperatures=[1e308, 1e308])),
     ("initial_temperatures", lambda sim: sim(M, WhiteNoise(), initial_temperatures=["1", "1"])),
     ("initial_temperatures", lambda sim: sim(M, WhiteNoise(), initial_temperatures=[True, 1.0])),
+    # collision rates that overflow: the DSMC run never ended
+    ("diameter", lambda sim: sim(Mixture.create([1.0, 2.0], [1e300, 1.0], restitution=0.9),
+                                 WhiteNoise())),
 ]
 
 
@@ -394,8 +397,9 @@ def test_engine_runs_outside_the_float_range_are_refused(engine, param, call):
     if engine == "md":
         mix = Mixture.create([1.0, 2.0], restitution=0.9, packing=0.1, correlation="bmcsl")
 
-        def sim(_mix, heating, **kw):
-            return md(mix, heating, particles=200, collisions=4, burn_in=1, **kw)
+        def sim(given, heating, **kw):
+            return md(mix if given is M else given, heating, particles=200, collisions=4,
+                      burn_in=1, **kw)
     else:
         sim = functools.partial(dsmc, particles=200, collisions=4, burn_in=1)
     refused(param, lambda: call(sim))

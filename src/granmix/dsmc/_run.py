@@ -663,6 +663,18 @@ def check_speed_range(mixture, heating, initial_temperatures=None) -> None:
     """Refuse a run whose thermal speeds leave :data:`SPEED2_RANGE` (one line naming the
     parameter that sets them): the estimators' moments would overflow, or the time step
     underflow, in the units given."""
+    with np.errstate(over="ignore", under="ignore", invalid="ignore"):
+        # the pairs' collision rates per unit speed, as the engines weigh them
+        weight = (mixture.pair_correlation * mixture.pair_diameter ** (mixture.dim - 1)
+                  * mixture.number_density[None, :])
+    low, high = SPEED2_RANGE
+    top, bottom = np.max(weight), np.min(weight[weight > 0], initial=np.inf)
+    if not (np.isfinite(top) and top / bottom <= high and low <= top <= high):
+        param = "diameter" if np.ptp(np.log(mixture.diameter)) > 1 else "number_density"
+        raise ParameterError(param, f"the pairs' collision rates chi_ij sigma_ij^(d-1) n_j "
+                                    f"span {bottom:.3g} to {top:.3g}: the engines compute in "
+                                    f"the units given and hold {low:g} to {high:g}; rescale "
+                                    "the diameters or the densities")
     if initial_temperatures is not None:
         t0, param = np.asarray(initial_temperatures, dtype=float), "initial_temperatures"
         if t0.shape != mixture.mass.shape or not np.all(np.isfinite(t0) & (t0 > 0)):
