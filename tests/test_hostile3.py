@@ -1,0 +1,444 @@
+"""Hostile inputs and faults, round 3: the Python API, signals of sweeps and
+reproductions, the explorer.
+
+What the first two modules did not try: values of every Python and numpy kind
+(numpy scalars, 0-d arrays, bools, complex, Fraction, Decimal, text, None, masked
+arrays, ragged lists, integers beyond the float range) through every public
+builder and solver, and SIGTERM/SIGINT of ``granmix sweep`` and ``granmix
+reproduce`` mid-run, then a resume.  A bad value is a :class:`ParameterError`
+naming its parameter in one line; never a TypeError, a ValueError of numpy's, a
+ZeroDivisionError from a compiled kernel or a RuntimeWarning.
+"""
+
+from __future__ import annotations
+
+import warnings
+from decimal import Decimal
+from fractions import Fraction
+
+import numpy as np
+import pytest
+
+from granmix import (ElasticBath, EnergyInput, FreeCooling, GaussianThermostat, Mixture, Tracer,
+                     WhiteNoise, heating_from_name)
+from granmix.errors import ParameterError
+from granmix.theory import (collision_frequency, collisional_loss, cooling_rates, relax,
+                            steady_state, temperature_rates)
+
+M = Mixture.binary(2.0, restitution=0.9)
+
+
+def refused(param, call):
+    """``call()`` raises a ParameterError for ``param`` in one line, and warns nothing."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ParameterError) as info:
+            call()
+    assert info.value.param == param, str(info.value)
+    assert "\n" not in str(info.value)
+
+
+#: values numpy reads as a float by a guess, and the words of the refusal
+NOT_NUMBERS = [(True, "truth value"), (np.bool_(False), "truth value"), ("2", "text"),
+               (b"2", "text"), (2 + 1j, "complex"), (np.complex128(2), "complex"),
+               (object(), "not a number"), ({"a": 1}, "not a number"),
+               (np.ma.masked_array([1.0, 2.0], mask=[0, 1]), "masked"),
+               (np.array(["1", "2"]), "text"), (10**400, "floating-point range")]
+
+#: (parameter the error names, builder given the hostile value)
+BUILDERS = [
+    ("mass", lambda v: Mixture.create([1.0, v], restitution=0.9)),
+    ("diameter", lambda v: Mixture.create([1.0, 2.0], [1.0, v], restitution=0.9)),
+    ("number_density", lambda v: Mixture.create([1.0, 2.0], None, [1.0, v], restitution=0.9)),
+    ("alpha", lambda v: Mixture.create([1.0, 2.0], restitution=v)),
+    ("alpha", lambda v: Mixture.create([1.0, 2.0], restitution={"*": 0.9, "12": v})),
+    ("alpha12", lambda v: Mixture.binary(2.0, alpha11=0.9, alpha22=0.9, alpha12=v)),
+    ("mass_ratio", lambda v: Mixture.binary(v, restitution=0.9)),
+    ("packing", lambda v: Mixture.create([1.0, 2.0], restitution=0.9, packing=v,
+                                         correlation="bmcsl")),
+    ("chi", lambda v: Mixture.create([1.0, 2.0], restitution=0.9,
+                                     correlation=[[1.0, v], [v, 1.0]])),
+    ("noise", lambda v: WhiteNoise(v)),
+    ("temperature", lambda v: FreeCooling(v)),
+    ("temperature", lambda v: GaussianThermostat(v)),
+    ("temperature", lambda v: ElasticBath(temperature=v)),
+    ("temperature", lambda v: Tracer(temperature=v)),
+    ("power", lambda v: EnergyInput([1.0, v])),
+    ("noise", lambda v: heating_from_name("white-noise", noise=v)),
+    ("initial_temperatures", lambda v: relax(M, WhiteNoise(), [1.0, v], duration=1.0)),
+    ("temperatures", lambda v: collisional_loss(M, [1.0, v])),
+    ("xtol", lambda v: steady_state(M, WhiteNoise(), xtol=v)),
+]
+
+
+@pytest.mark.parametrize("param,build", BUILDERS, ids=[f"{p}-{i}" for i, (p, _) in
+                                                       enumerate(BUILDERS)])
+@pytest.mark.parametrize("value,words", NOT_NUMBERS,
+                         ids=[type(v).__name__ for v, _ in NOT_NUMBERS])
+def test_values_that_are_no_numbers_are_refused(param, build, value, words):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ParameterError) as info:
+            build(value)
+    assert info.value.param == param, str(info.value)
+    assert "\n" not in str(info.value)
+    # a mapping given as the whole restitution is read as pair labels, and refused so
+    assert words in info.value.reason or isinstance(value, dict), str(info.value)
+
+
+#: numbers of other kinds read as the float they are: the same answer as the float
+NUMBERS = [np.float32(2.0), np.array(2.0), Fraction(2, 1), Decimal("2"), np.int8(2), 2,
+           np.float64(2.0)]
+
+
+@pytest.mark.parametrize("value", NUMBERS, ids=[type(v).__name__ for v in NUMBERS])
+def test_numbers_of_every_kind_give_the_float_answer(value):
+    expect = steady_state(Mixture.create([1.0, 2.0], restitution=0.9), WhiteNoise(2.0))
+    got = [steady_state(Mixture.create([1.0, value], restitution=0.9), WhiteNoise(2.0)),
+           steady_state(Mixture.binary(value, restitution=0.9), WhiteNoise(value)),
+           steady_state(Mixture.create([1.0, 2.0], restitution=0.9), WhiteNoise(value))]
+    for res in got:
+        assert res.success
+        np.testing.assert_array_equal(res.temperatures, expect.temperatures)
+
+
+#: (parameter named, call) for shapes, types and structures no builder can read
+SHAPES = [
+    ("mass", lambda: Mixture.create([1.0, [2.0, 3.0]], restitution=0.9)),
+    ("diameter", lambda: Mixture.create([1.0, 2.0], [1.0, [2.0]], restitution=0.9)),
+    ("chi", lambda: Mixture.create([1.0, 2.0], restitution=0.9, correlation=["bmcsl"])),
+    ("chi", lambda: Mixture.create(np.ones((3, 2)), restitution=0.9,
+                                   correlation=np.ones((4, 2, 2)))),
+    ("mass_ratio", lambda: Mixture.binary([2.0, 3.0], diameter_ratio=[1.0, 2.0, 3.0])),
+    ("alpha", lambda: Mixture.create([1.0, 2.0], restitution={"*": "abc"})),
+    ("alpha", lambda: Mixture.create([1.0, 2.0], restitution={"*": 0.9, "12": np.nan})),
+    ("mass", lambda: Mixture(mass="ab", diameter=[1.0, 1.0], number_density=[1.0, 1.0],
+                             restitution=np.eye(2))),
+    ("diameter", lambda: M.replace(mass=np.ones(3))),
+    ("dim", lambda: M.replace(dim=True)),
+    ("dim", lambda: Mixture.create([1.0, 2.0], dim=np.ma.masked_array([1, 2], mask=[0, 1]))),
+    ("foo", lambda: M.replace(foo=1)),
+    ("index", lambda: Mixture.binary([2.0, 3.0], restitution=0.9).point(5)),
+    ("index", lambda: M.point(0)),
+    ("index", lambda: Mixture.binary([2.0, 3.0], restitution=0.9).point(slice(None))),
+    ("power", lambda: EnergyInput([[1.0, 2.0], [1.0, 2.0]])),
+    ("power", lambda: steady_state(M, EnergyInput(lambda T: np.ones(3)))),
+    ("power", lambda: steady_state(M, EnergyInput(lambda T: "x"))),
+    ("heating", lambda: heating_from_name(["white-noise"])),
+    ("closure", lambda: steady_state(M, WhiteNoise(), closure=["sonine"])),
+    ("method", lambda: steady_state(M, WhiteNoise(), method=["hybrid"])),
+    ("xtol", lambda: steady_state(M, WhiteNoise(), xtol=-1.0)),
+    ("xtol", lambda: steady_state(M, WhiteNoise(), xtol=np.nan)),
+    ("mixture", lambda: steady_state({"mass": [1, 2]}, WhiteNoise())),
+    ("mixture", lambda: relax(None, WhiteNoise(), [1.0, 1.0])),
+    ("temperatures", lambda: temperature_rates(M, WhiteNoise(), [-1.0, 1.0])),
+    ("temperatures", lambda: cooling_rates(M, [1.0])),
+    ("temperatures", lambda: collision_frequency(M, [-1.0, 1.0])),
+]
+
+
+@pytest.mark.parametrize("param,call", SHAPES, ids=[f"{p}-{i}" for i, (p, _) in
+                                                    enumerate(SHAPES)])
+def test_unreadable_structures_are_refused_by_name(param, call):
+    refused(param, call)
+
+
+#: results near the float range and the compiled kernels' edges: an answer or a
+#: failure with its reason, never an exception or a RuntimeWarning
+EDGES = [
+    lambda: steady_state(Mixture.binary(1e300, restitution=0.9), WhiteNoise(), closure="sonine"),
+    lambda: steady_state(Mixture.binary(1e300, restitution=0.9), Tracer(), closure="sonine-full"),
+    lambda: steady_state(Mixture.create([1.0, 2.0], [1e308, 1.0], restitution=0.9), WhiteNoise()),
+    lambda: steady_state(M, FreeCooling(1e308)),
+    lambda: steady_state(M, Tracer(temperature=1e308)),
+    lambda: steady_state(M, FreeCooling(2**70)),
+    lambda: steady_state(Mixture.create([1.0, 2.0, 4.0], restitution=0.8),
+                         EnergyInput([1.0, 1.0, 1.0])),
+    lambda: steady_state(Mixture.create(np.arange(1.0, 7.0), restitution=0.85),
+                         EnergyInput(np.ones(6)), closure="sonine-a3"),
+]
+
+
+@pytest.mark.parametrize("call", EDGES, ids=[str(i) for i in range(len(EDGES))])
+def test_edges_are_an_answer_or_a_reason(call):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        res = call()
+        res.to_dict(), res.to_xarray(), res.to_dataframe(), res.mixture_temperature
+    if res.success:
+        assert np.all(np.isfinite(res.temperatures)) and np.all(res.temperatures > 0)
+    else:
+        assert np.isnan(res.temperature_ratio) and res.message
+
+
+def test_packing_near_the_float_maximum_is_refused_without_a_warning():
+    refused("packing", lambda: Mixture.create([1.0, 2.0], restitution=0.9, packing=1e308,
+                                              correlation="bmcsl"))
+
+
+def test_mixture_temperature_near_the_float_maximum():
+    # FreeCooling's temperature is the mixture temperature by definition
+    res = steady_state(M, FreeCooling(1e308))
+    assert res.success and res.mixture_temperature == pytest.approx(1e308, rel=1e-12)
+    assert steady_state(M, FreeCooling(1.0)).mixture_temperature == pytest.approx(1.0,
+                                                                                   rel=1e-14)
+
+
+def test_energy_input_of_many_species_is_sized_by_the_mixture():
+    # three species under constant inputs: the hybrid solver took the input as two
+    mix = Mixture.create([1.0, 2.0, 4.0], restitution=0.8)
+    res = steady_state(mix, EnergyInput([1.0, 2.0, 3.0]))
+    assert res.success
+    np.testing.assert_allclose(collisional_loss(mix, res.temperatures), [1.0, 2.0, 3.0],
+                               rtol=1e-8)
+
+
+def test_relax_far_from_the_steady_state_is_bounded():
+    # T1 = 1e-300 next to T2 = 1: the rates of ln T1 are 1e300, the integration would
+    # step for ever; it gives up after MAX_EVALUATIONS with the reason
+    import time
+
+    from granmix.theory import _transient
+
+    start = time.monotonic()
+    old, _transient.MAX_EVALUATIONS = _transient.MAX_EVALUATIONS, 2000
+    try:
+        res = relax(M, WhiteNoise(), [1e-300, 1.0], duration=1.0)
+    finally:
+        _transient.MAX_EVALUATIONS = old
+    assert not res.success and "more than 2000 evaluations" in res.message
+    assert res.temperatures.shape == (0, 2) and time.monotonic() - start < 30
+    ok = relax(M, WhiteNoise(), [1.0, 1.0], duration=1.0)
+    assert ok.success and ok.nfev < 2000
+
+
+@pytest.mark.parametrize("kw,param", [({"duration": -1.0}, "duration"),
+                                      ({"duration": np.inf}, "duration"),
+                                      ({"times": []}, "times"), ({"times": [0.0, np.nan]}, "times"),
+                                      ({"method": "Newton"}, "method"), ({"rtol": -1.0}, "rtol"),
+                                      ({"atol": "x"}, "atol"),
+                                      ({"closure": "sonine", "initial_a2": ["a", "b"]},
+                                       "initial_a2")])
+def test_relax_options_are_checked(kw, param):
+    refused(param, lambda: relax(M, WhiteNoise(), [1.0, 1.0], **kw))
+
+
+def test_relax_of_one_species():
+    res = relax(Mixture.create([1.0], restitution=0.9), WhiteNoise(), [1.0], duration=1.0)
+    assert res.success and np.all(res.temperature_ratio == 1.0)
+
+
+# ------------------------------------------------------- signals mid-run
+def test_a_signal_inside_numba_callbacks_is_delivered_again(monkeypatch):
+    # numba calls back into Python (to unpickle constants) from compiled code; an
+    # exception raised there by a signal handler became a SystemError traceback
+    import signal
+    import time
+    from types import SimpleNamespace
+
+    from granmix import _procs
+
+    old = signal.getsignal(signal.SIGTERM)
+    try:
+        _procs.interrupt_on_signals()
+        inside = SimpleNamespace(f_code=SimpleNamespace(
+            co_filename=f"/site-packages/numba/core/serialize.py"))
+        assert _procs._interrupt(signal.SIGTERM, inside) is None  # deferred, not raised
+        with pytest.raises(_procs.Terminated):
+            for _ in range(500):
+                time.sleep(0.01)  # the signal comes again, here, outside numba
+    finally:
+        signal.signal(signal.SIGTERM, old)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    with pytest.raises(KeyboardInterrupt):
+        _procs._interrupt(signal.SIGINT, None)
+
+
+SIGNAL_SPEC = """title = "signals"
+[mixture]
+alpha = 0.9
+[axes]
+mass_ratio = [1.0, 2.0, 3.0, 4.0]
+[compute]
+theory = true
+dsmc = {particles = 2000, collisions = 20, seed = 5}
+"""
+TIMING = ("wall_seconds", "collisions_per_second")
+
+
+def _granmix(args, cwd, signum=None, ready=None):
+    import subprocess
+    import sys
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "granmix", *args], cwd=cwd,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    if signum is not None:
+        deadline = time.monotonic() + 300
+        while proc.poll() is None and not ready() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert proc.poll() is None, "the run ended before the signal"
+        proc.send_signal(signum)
+    _, err = proc.communicate(timeout=600)
+    return proc.returncode, err.decode()
+
+
+def _without_timings(folder):
+    import csv
+
+    import xarray as xr
+
+    with open(folder / "r.csv", newline="") as fh:
+        rows = [{k: v for k, v in row.items() if not k.endswith(TIMING)}
+                for row in csv.DictReader(fh)]
+    with xr.open_dataset(folder / "r.nc", engine="h5netcdf") as ds:
+        data = ds.load()
+    return rows, data.drop_vars([v for v in data.variables if str(v).endswith(TIMING)])
+
+
+def _signal_status(signum):
+    import signal
+
+    return 128 + signal.SIGTERM if signum == signal.SIGTERM else 130
+
+
+def _sweep_signal(tmp_path, signum):
+    ref, run = tmp_path / "ref", tmp_path / "run"
+    args = ["sweep", "s.toml", "--out", "r.nc", "--csv", "-q", "--workers", "1"]
+    for folder in (ref, run):
+        folder.mkdir()
+        (folder / "s.toml").write_text(SIGNAL_SPEC)
+    assert _granmix(args, ref)[0] == 0
+    code, err = _granmix(args, run, signum,
+                         lambda: any((run / "r.nc.points").glob("dsmc-*.json")))
+    assert code == _signal_status(signum), err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert "run the same command again to resume" in err
+    assert not (run / "r.nc").exists() and not (run / "r.csv").exists()
+    assert not [p for p in run.rglob("*") if ".tmp" in p.name]
+    kept = list((run / "r.nc.points").glob("dsmc-*.json"))
+    assert kept, "the store lost the finished points"
+    code, err = _granmix(args, run)
+    assert code == 0, err
+    rows, data = _without_timings(run)
+    rows_ref, data_ref = _without_timings(ref)
+    assert rows == rows_ref and data.identical(data_ref)
+
+
+def test_sweep_sigterm_mid_run_resumes_to_the_same_results(tmp_path):
+    import signal
+
+    _sweep_signal(tmp_path, signal.SIGTERM)
+
+
+@pytest.mark.slow
+def test_sweep_sigint_mid_run_resumes_to_the_same_results(tmp_path):
+    import signal
+
+    _sweep_signal(tmp_path, signal.SIGINT)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signame", ["SIGTERM", "SIGINT"])
+def test_reproduce_signal_mid_run_resumes_to_the_same_figures(tmp_path, signame):
+    # --quick: theory everywhere and three tiny DSMC points, the smallest reproduction;
+    # report.md says how many points came from the cache and how long each step took,
+    # every figure (PNG, PDF, CSV) is the same bytes
+    import signal
+
+    signum = getattr(signal, signame)
+    ref, run = tmp_path / "ref", tmp_path / "run"
+    args = ["reproduce", "--quick", "--out", "out", "--cache", "cache", "--workers", "1",
+            "--no-progress"]
+    for folder in (ref, run):
+        folder.mkdir()
+    assert _granmix(args, ref)[0] == 0
+    code, err = _granmix(args, run, signum, lambda: any((run / "cache").rglob("*.json")))
+    assert code == _signal_status(signum), err
+    assert "Traceback" not in err and err.strip().splitlines()[-1] in (
+        "Terminated (SIGTERM).", "Aborted.")
+    assert not [p for p in run.rglob("*") if ".tmp" in p.name]
+    assert not (run / "out" / "report.md").exists()
+    code, err = _granmix(args, run)
+    assert code == 0, err
+    figures = sorted(p.relative_to(ref) for p in (ref / "out").rglob("*")
+                     if p.is_file() and p.name != "report.md")
+    assert figures
+    for name in figures:
+        assert (run / name).read_bytes() == (ref / name).read_bytes(), name
+
+
+# ---------------------------------------------------------------- engines
+#: (parameter named, call): the engines compute in the units given, so that speeds
+#: beyond 1e+-50 overflow their moments (a warning) or underflow their step (a
+#: ZeroDivisionError, or a run that never ends for T = 1e308)
+ENGINES = [
+    ("noise", lambda sim: sim(M, WhiteNoise(1e-300))),
+    ("noise", lambda sim: sim(M, WhiteNoise(1e300))),
+    ("temperature", lambda sim: sim(M, FreeCooling(1e300))),
+    ("initial_temperatures", lambda sim: sim(M, WhiteNoise(), initial_temperatures=[1e308, 1e308])),
+    ("initial_temperatures", lambda sim: sim(M, WhiteNoise(), initial_temperatures=["1", "1"])),
+    ("initial_temperatures", lambda sim: sim(M, WhiteNoise(), initial_temperatures=[True, 1.0])),
+    # collision rates that overflow: the DSMC run never ended
+    ("diameter", lambda sim: sim(Mixture.create([1.0, 2.0], [1e300, 1.0], restitution=0.9),
+                                 WhiteNoise())),
+]
+
+
+@pytest.mark.parametrize("engine", ["dsmc", "md"])
+@pytest.mark.parametrize("param,call", ENGINES, ids=[f"{p}-{i}" for i, (p, _) in
+                                                     enumerate(ENGINES)])
+def test_engine_runs_outside_the_float_range_are_refused(engine, param, call):
+    import functools
+
+    from granmix.dsmc import simulate as dsmc
+    from granmix.md import simulate as md
+
+    if engine == "md":
+        mix = Mixture.create([1.0, 2.0], restitution=0.9, packing=0.1, correlation="bmcsl")
+
+        def sim(given, heating, **kw):
+            return md(mix if given is M else given, heating, particles=200, collisions=4,
+                      burn_in=1, **kw)
+    else:
+        sim = functools.partial(dsmc, particles=200, collisions=4, burn_in=1)
+    refused(param, lambda: call(sim))
+
+
+def test_engine_speed_range_keeps_ordinary_runs():
+    from granmix.dsmc import simulate
+
+    loud = simulate(M, WhiteNoise(1e100), particles=200, collisions=4, burn_in=1, seed=2)
+    base = simulate(M, WhiteNoise(1.0), particles=200, collisions=4, burn_in=1, seed=2)
+    assert loud.temperature_ratio == pytest.approx(base.temperature_ratio, rel=1e-10)
+
+
+# --------------------------------------------------------------- explorer
+EXPLORE = [
+    ({"mass": ",".join(["1"] * 51), "alpha": "0.9"}, "mass", "at most 50"),
+    ({"mass": "1e308,1e-308", "alpha": "0.9", "x": "mass-ratio"}, "mass", "leaves the axis"),
+]
+
+
+@pytest.mark.parametrize("query,field,words", EXPLORE, ids=[w for _, _, w in EXPLORE])
+def test_explorer_refuses_curves_it_cannot_draw(query, field, words):
+    import json
+    import urllib.error
+    import urllib.parse
+    import urllib.request
+
+    from granmix.explore import create_app
+    from granmix.explore._server import running
+
+    with running(create_app()) as url:
+        for path in ("api/curve", "api/curve.csv"):
+            with pytest.raises(urllib.error.HTTPError) as info:
+                urllib.request.urlopen(url + path + "?" + urllib.parse.urlencode(query),
+                                       timeout=60)
+            assert info.value.code == 422
+            body = info.value.read().decode()
+            if path == "api/curve":
+                errors = json.loads(body)["errors"]
+                assert list(errors) == [field] and words in errors[field]
+            else:
+                assert words in body and len(body.strip().splitlines()) == 1
