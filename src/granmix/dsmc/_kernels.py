@@ -88,6 +88,10 @@ def three_point(h):
 
 #: main-stream candidates are drawn in halves of a ring of 2 HALF (a power of 2)
 HALF = 32
+_UHALF = np.uint64(HALF)
+_UHALF1 = np.uint64(HALF - 1)
+_URING = np.uint64(2 * HALF)
+_URING1 = np.uint64(2 * HALF - 1)
 
 
 @intrinsic
@@ -609,17 +613,22 @@ def _scatter(src, dst, start, com, scale, cls_n, cls_of, cls_start, cls_b, cfill
                 dst[q, c] = x
                 w += x * x
                 if binned:
-                    bi = int(math.floor(x * hs)) + half
+                    # (math.floor gives an int already: no int() call per component)
+                    bi = math.floor(x * hs) + half
                     if 0 <= bi < nbins:
                         hist[s, bi] += 1.0
             a2 += w
             a4 += w * w
+            # (comparisons, not max(): numba calls its max() out of line)
             if m == 0:
-                b0 = max(b0, w)
+                if w > b0:
+                    b0 = w
             elif m == 1:
-                b1 = max(b1, w)
+                if w > b1:
+                    b1 = w
             elif m == 2:
-                b2 = max(b2, w)
+                if w > b2:
+                    b2 = w
             elif w > cls_b[s, m]:
                 cls_b[s, m] = w
         e2[s] = a2
@@ -753,9 +762,10 @@ def _collision_phase(cur, start, pi, pj, pk, ipk, ap, aq, counts, work, t, t_end
         e2i[sp] = 0.0
     if rate > 0.0:
         inv = 1.0 / rate
-        slot = 0
-        fill_from = 0
-        fill_n = 2 * HALF
+        # ring positions unsigned (no negative-index code on the ring arrays)
+        slot = _U0
+        fill_from = _U0
+        fill_n = _URING
         while True:
             for sl in range(fill_from, fill_from + fill_n):
                 # a main-stream candidate from the step's fixed tables: the
@@ -784,7 +794,7 @@ def _collision_phase(cur, start, pi, pj, pk, ipk, ap, aq, counts, work, t, t_end
                 _prefetch(cur, pw_, dim - 1)
                 _prefetch(cur, pu_, 0)
                 _prefetch(cur, pu_, dim - 1)
-            fill_n = 0
+            fill_n = _U0
             if t + inv > t_end:
                 break
             t += inv
@@ -797,13 +807,13 @@ def _collision_phase(cur, start, pi, pj, pk, ipk, ap, aq, counts, work, t, t_end
                 q = ring_q[slot]
                 bnd = ring_b[slot]
                 kmm = ring_kmm[slot]
-                slot = (slot + 1) & (2 * HALF - 1)
-                if slot & (HALF - 1) == 0:
+                slot = (slot + _U1) & _URING1
+                if slot & _UHALF1 == _U0:
                     # a half of the ring used up: refilled before the next
                     # candidate, in one go (no branch to mispredict; the rows
                     # are prefetched half a ring ahead)
-                    fill_from = (slot + HALF) & (2 * HALF - 1)
-                    fill_n = HALF
+                    fill_from = (slot + _UHALF) & _URING1
+                    fill_n = _UHALF
             else:
                 # overflow stream: a hot particle chosen by its excess bound
                 ok, p, q, kmm, bnd, s0, s1, s2, s3 = _overflow_candidate(
@@ -840,18 +850,27 @@ def _collision_phase(cur, start, pi, pj, pk, ipk, ap, aq, counts, work, t, t_end
             wq = 0.0
             wpo = 0.0
             wqo = 0.0
-            for c in range(dim):
-                x0 = cur[p, c]
-                wpo += x0 * x0
-                x1 = x0 - a * buf[c]
-                cur[p, c] = x1
-                wp += x1 * x1
-                if b != 0.0:
+            # (the test of b outside the loop over components: its sums then
+            # stay in registers)
+            if b != 0.0:
+                for c in range(dim):
+                    x0 = cur[p, c]
+                    wpo += x0 * x0
+                    x1 = x0 - a * buf[c]
+                    cur[p, c] = x1
+                    wp += x1 * x1
                     x0 = cur[q, c]
                     wqo += x0 * x0
                     x2 = x0 + b * buf[c]
                     cur[q, c] = x2
                     wq += x2 * x2
+            else:
+                for c in range(dim):
+                    x0 = cur[p, c]
+                    wpo += x0 * x0
+                    x1 = x0 - a * buf[c]
+                    cur[p, c] = x1
+                    wp += x1 * x1
             counts[i, j] += 1
             if average:
                 since = t - t_sweep
