@@ -173,7 +173,7 @@ def _normal_slow(r, s0, s1, s2, s3, zx, zr):
     """Ziggurat rejection branches (about 1.2 % of draws), from draw ``r``."""
     while True:
         u = 2.0 * _unit(r) - 1.0
-        i = int(r & _U127)
+        i = np.int64(r & _U127)
         if abs(u) < zr[i]:
             return u * zx[i], s0, s1, s2, s3
         if i == 0:
@@ -213,7 +213,7 @@ def _normal(s0, s1, s2, s3, zx, zr):
     """Standard normal by the ziggurat method (Marsaglia-Tsang layers, Doornik's
     form): one 64-bit draw gives the layer (low 7 bits) and the abscissa (top 53)."""
     r, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-    return _ziggurat(2.0 * _unit(r) - 1.0, int(r & _U127), r, s0, s1, s2, s3, zx, zr)
+    return _ziggurat(2.0 * _unit(r) - 1.0, np.int64(r & _U127), r, s0, s1, s2, s3, zx, zr)
 
 
 @njit(cache=True)
@@ -994,6 +994,70 @@ def _record(r, rec_T, rec_q, temps, mass, work, dt, average, dtag):
 
 
 @njit(cache=True, inline="always")
+def _kick_rows(cur, s, p0, p1, amp, amp3, gaussian, edge2, nk, cls_n, cls_of, xsum, spare,
+               have, r3, s0, s1, s2, s3, zx, zr, dtag):
+    """The white-noise kick of rows p0:p1 (species s): returns the sums |v|^2 and
+    |v|^4 before the kick, |v|^2 after it, the first three momentum components,
+    the Gaussian kicks' spare half-word, the three-point kicks' word, the RNG
+    state; classes in cls_n (counts added), cls_of.  ``gaussian`` is a constant
+    at each call (inlined)."""
+    dim = len(dtag)
+    a2 = 0.0
+    a4 = 0.0
+    ak = 0.0
+    mo0 = 0.0
+    mo1 = 0.0
+    mo2 = 0.0
+    n0 = 0
+    for p in range(p0, p1):
+        w = 0.0
+        wk = 0.0
+        for c in range(dim):
+            x = cur[p, c]
+            w += x * x
+            if gaussian:
+                if have:
+                    h = spare
+                else:
+                    rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                    h = rr >> _U32
+                    spare = rr & _M32
+                have = not have
+                z, s0, s1, s2, s3 = _ziggurat(
+                    float(h >> _U7) * _TO_UNIT25 - 1.0, np.int64(h & _U127),
+                    ((h >> _U7) << _U39) | (h & _U127), s0, s1, s2, s3, zx, zr)
+                x += amp * z
+            else:
+                if c % 3 == 0:
+                    r3, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                x += amp3 * three_point(r3 & _M21)
+                r3 >>= _U21
+            cur[p, c] = x
+            wk += x * x
+            # momentum in registers for the first three components
+            if c == 0:
+                mo0 += x
+            elif c == 1:
+                mo1 += x
+            elif c == 2:
+                mo2 += x
+            else:
+                xsum[s, c] += x
+        a2 += w
+        a4 += w * w
+        ak += wk
+        m = _speed_class(wk, edge2, s, nk)
+        # the first class counted in a register
+        if m == 0:
+            n0 += 1
+        else:
+            cls_n[s, m] += 1
+        cls_of[p] = m
+    cls_n[s, 0] += n0
+    return a2, a4, ak, mo0, mo1, mo2, spare, have, r3, s0, s1, s2, s3
+
+
+@njit(cache=True, inline="always")
 def _sweep_white_noise(cur, start, mass, tref, cedges, work, dt, noise, gaussian, mtot,
                        s0, s1, s2, s3, zx, zr, dtag):
     """White-noise sweep: one kick per component, the moments before it (e2b, e4b),
@@ -1021,54 +1085,19 @@ def _sweep_white_noise(cur, start, mass, tref, cedges, work, dt, noise, gaussian
         _class_edges(s, mass, tref, cedges, edge2)
         for m in range(nk):
             cls_n[s, m] = 0
-        a2 = 0.0
-        a4 = 0.0
-        ak = 0.0
-        mo0 = 0.0
-        mo1 = 0.0
-        mo2 = 0.0
         for c in range(dim):
             xsum[s, c] = 0.0
-        for p in range(np.uint64(start[s]), np.uint64(start[s + 1])):
-            w = 0.0
-            wk = 0.0
-            for c in range(dim):
-                x = cur[p, c]
-                w += x * x
-                if gaussian:
-                    if have:
-                        h = spare
-                    else:
-                        rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                        h = rr >> _U32
-                        spare = rr & _M32
-                    have = not have
-                    z, s0, s1, s2, s3 = _ziggurat(
-                        float(h >> _U7) * _TO_UNIT25 - 1.0, int(h & _U127),
-                        ((h >> _U7) << _U39) | (h & _U127), s0, s1, s2, s3, zx, zr)
-                    x += amp * z
-                else:
-                    if c % 3 == 0:
-                        r3, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                    x += amp3 * three_point(r3 & _M21)
-                    r3 >>= _U21
-                cur[p, c] = x
-                wk += x * x
-                # momentum in registers for the first three components
-                if c == 0:
-                    mo0 += x
-                elif c == 1:
-                    mo1 += x
-                elif c == 2:
-                    mo2 += x
-                else:
-                    xsum[s, c] += x
-            a2 += w
-            a4 += w * w
-            ak += wk
-            m = _speed_class(wk, edge2, s, nk)
-            cls_n[s, m] += 1
-            cls_of[p] = m
+        # one loop per kind of kick (a constant argument: no test of the kind,
+        # and no call of the ziggurat's slow branch, in the three-point loop,
+        # whose sums then stay in registers)
+        if gaussian:
+            a2, a4, ak, mo0, mo1, mo2, spare, have, r3, s0, s1, s2, s3 = _kick_rows(
+                cur, s, np.uint64(start[s]), np.uint64(start[s + 1]), amp, amp3, True, edge2,
+                nk, cls_n, cls_of, xsum, spare, have, r3, s0, s1, s2, s3, zx, zr, dtag)
+        else:
+            a2, a4, ak, mo0, mo1, mo2, spare, have, r3, s0, s1, s2, s3 = _kick_rows(
+                cur, s, np.uint64(start[s]), np.uint64(start[s + 1]), amp, amp3, False, edge2,
+                nk, cls_n, cls_of, xsum, spare, have, r3, s0, s1, s2, s3, zx, zr, dtag)
         e2b[s] = a2
         e4b[s] = a4
         e2k[s] = ak
