@@ -562,6 +562,60 @@ def _classify(src, start, mass, com, scale, tref, cedges, edge2, cls_n, cls_of, 
         e2[s] = a2
 
 
+@njit(cache=True, inline="always")
+def _scatter_rows(src, dst, s, p0, p1, com, scale, cls_of, cls_b, cfill, f0, f1, f2, hist, hs,
+                  half, nbins, binned, dtag):
+    """The counting sort of rows p0:p1 (species s) for _scatter, from the fill
+    pointers f0, f1, f2 of the first three classes (cfill for the others):
+    returns sum |x|^2, sum |x|^4 and the first three classes' maxima of |x|^2
+    (cls_b for the others).  ``binned`` is a constant at each call (inlined)."""
+    dim = len(dtag)
+    a2 = 0.0
+    a4 = 0.0
+    b0 = 0.0
+    b1 = 0.0
+    b2 = 0.0
+    for p in range(p0, p1):
+        m = cls_of[p]
+        if m == 0:
+            q = f0
+            f0 += _U1
+        elif m == 1:
+            q = f1
+            f1 += _U1
+        elif m == 2:
+            q = f2
+            f2 += _U1
+        else:
+            q = np.uint64(cfill[m])
+            cfill[m] = q + _U1
+        w = 0.0
+        for c in range(dim):
+            x = (src[p, c] - com[c]) * scale
+            dst[q, c] = x
+            w += x * x
+            if binned:
+                # (math.floor gives an int already: no int() call per component)
+                bi = math.floor(x * hs) + half
+                if 0 <= bi < nbins:
+                    hist[s, bi] += 1.0
+        a2 += w
+        a4 += w * w
+        # (comparisons, not max(): numba calls its max() out of line)
+        if m == 0:
+            if w > b0:
+                b0 = w
+        elif m == 1:
+            if w > b1:
+                b1 = w
+        elif m == 2:
+            if w > b2:
+                b2 = w
+        elif w > cls_b[s, m]:
+            cls_b[s, m] = w
+    return a2, a4, b0, b1, b2
+
+
 @njit(cache=True)
 def _scatter(src, dst, start, com, scale, cls_n, cls_of, cls_start, cls_b, cfill, e2, e4,
              hist, hscale, binned, dtag):
@@ -583,54 +637,20 @@ def _scatter(src, dst, start, com, scale, cls_n, cls_of, cls_start, cls_b, cfill
             pos += cls_n[s, m]
             cls_b[s, m] = 0.0
         cls_start[s, nk] = pos
-        a2 = 0.0
-        a4 = 0.0
         # fill pointers and maxima of the first three classes in registers (the
         # rows come in runs of one class: the branches are well predicted)
         f0 = np.uint64(cfill[0])
         f1 = np.uint64(cfill[1]) if nk > 1 else _U0
         f2 = np.uint64(cfill[2]) if nk > 2 else _U0
-        b0 = 0.0
-        b1 = 0.0
-        b2 = 0.0
-        for p in range(np.uint64(start[s]), np.uint64(start[s + 1])):
-            m = cls_of[p]
-            if m == 0:
-                q = f0
-                f0 += _U1
-            elif m == 1:
-                q = f1
-                f1 += _U1
-            elif m == 2:
-                q = f2
-                f2 += _U1
-            else:
-                q = np.uint64(cfill[m])
-                cfill[m] = q + _U1
-            w = 0.0
-            for c in range(dim):
-                x = (src[p, c] - com[c]) * scale
-                dst[q, c] = x
-                w += x * x
-                if binned:
-                    # (math.floor gives an int already: no int() call per component)
-                    bi = math.floor(x * hs) + half
-                    if 0 <= bi < nbins:
-                        hist[s, bi] += 1.0
-            a2 += w
-            a4 += w * w
-            # (comparisons, not max(): numba calls its max() out of line)
-            if m == 0:
-                if w > b0:
-                    b0 = w
-            elif m == 1:
-                if w > b1:
-                    b1 = w
-            elif m == 2:
-                if w > b2:
-                    b2 = w
-            elif w > cls_b[s, m]:
-                cls_b[s, m] = w
+        # one loop with the histogram and one without (a constant argument)
+        if binned:
+            a2, a4, b0, b1, b2 = _scatter_rows(
+                src, dst, s, np.uint64(start[s]), np.uint64(start[s + 1]), com, scale, cls_of,
+                cls_b, cfill, f0, f1, f2, hist, hs, half, nbins, True, dtag)
+        else:
+            a2, a4, b0, b1, b2 = _scatter_rows(
+                src, dst, s, np.uint64(start[s]), np.uint64(start[s + 1]), com, scale, cls_of,
+                cls_b, cfill, f0, f1, f2, hist, hs, half, nbins, False, dtag)
         e2[s] = a2
         e4[s] = a4
         for m in range(min(nk, 3)):
