@@ -214,3 +214,40 @@ def test_overflow_candidate_draws_hot_rows_by_their_excess():
     assert counts[7] == 0 and counts.sum() == (hot_side == 7).sum()
     expected = counts.sum() / 9
     assert np.all(np.abs(np.delete(counts, 7) - expected) < 6 * math.sqrt(expected))
+
+
+@pytest.mark.parametrize("binned", [False, True])
+def test_class_sort_against_numpy(binned):
+    """_scatter (the sweep's counting sort, with and without the histogram)
+    against numpy: rows (shifted, scaled) in stable class order per species,
+    class starts, exact bounds, moments and histogram counts."""
+    gen = np.random.default_rng(3)
+    dim, nk, nbins = 3, 4, 40
+    start = np.array([0, 700, 1000], dtype=np.int64)
+    src = gen.normal(size=(1000, dim))
+    cls_of = gen.choice(nk, size=1000, p=[0.7, 0.15, 0.1, 0.05]).astype(np.int8)
+    cls_n = np.array([[np.sum(cls_of[a:b] == m) for m in range(nk)]
+                      for a, b in zip(start[:-1], start[1:])], dtype=np.int64)
+    com, scale = np.array([0.1, -0.2, 0.05]), 1.3
+    hscale = np.array([8.0, 6.0])
+    dst = np.full_like(src, np.nan)
+    cls_start = np.zeros((2, nk + 1), dtype=np.int64)
+    cls_b, e2, e4 = np.zeros((2, nk)), np.zeros(2), np.zeros(2)
+    hist = np.zeros((2, nbins))
+    K._scatter(src, dst, start, com, scale, cls_n, cls_of, cls_start, cls_b,
+               np.zeros(nk, dtype=np.int64), e2, e4, hist, hscale, binned, (0,) * dim)
+    for s in range(2):
+        a, b = start[s], start[s + 1]
+        x = (src[a:b] - com) * scale
+        order = np.argsort(cls_of[a:b], kind="stable")
+        assert np.array_equal(dst[a:b], x[order])
+        assert cls_start[s].tolist() == (a + np.concatenate([[0], np.cumsum(cls_n[s])])).tolist()
+        w = np.sum(x * x, axis=1)
+        for m in range(nk):
+            assert cls_b[s, m] == np.sqrt(w[cls_of[a:b] == m].max())
+        assert np.isclose(e2[s], w.sum()) and np.isclose(e4[s], np.sum(w * w))
+        bins = (np.floor(x * hscale[s]) + nbins // 2).astype(int).ravel()
+        inside = bins[(bins >= 0) & (bins < nbins)]
+        assert 0 < inside.size < bins.size  # some components fall outside the bins
+        expected = np.bincount(inside, minlength=nbins) if binned else np.zeros(nbins)
+        assert np.array_equal(hist[s], expected)
