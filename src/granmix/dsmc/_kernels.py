@@ -88,6 +88,10 @@ def three_point(h):
 
 #: main-stream candidates are drawn in halves of a ring of 2 HALF (a power of 2)
 HALF = 32
+_UHALF = np.uint64(HALF)
+_UHALF1 = np.uint64(HALF - 1)
+_URING = np.uint64(2 * HALF)
+_URING1 = np.uint64(2 * HALF - 1)
 
 
 @intrinsic
@@ -169,7 +173,7 @@ def _normal_slow(r, s0, s1, s2, s3, zx, zr):
     """Ziggurat rejection branches (about 1.2 % of draws), from draw ``r``."""
     while True:
         u = 2.0 * _unit(r) - 1.0
-        i = int(r & _U127)
+        i = np.int64(r & _U127)
         if abs(u) < zr[i]:
             return u * zx[i], s0, s1, s2, s3
         if i == 0:
@@ -209,7 +213,7 @@ def _normal(s0, s1, s2, s3, zx, zr):
     """Standard normal by the ziggurat method (Marsaglia-Tsang layers, Doornik's
     form): one 64-bit draw gives the layer (low 7 bits) and the abscissa (top 53)."""
     r, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-    return _ziggurat(2.0 * _unit(r) - 1.0, int(r & _U127), r, s0, s1, s2, s3, zx, zr)
+    return _ziggurat(2.0 * _unit(r) - 1.0, np.int64(r & _U127), r, s0, s1, s2, s3, zx, zr)
 
 
 @njit(cache=True)
@@ -558,6 +562,60 @@ def _classify(src, start, mass, com, scale, tref, cedges, edge2, cls_n, cls_of, 
         e2[s] = a2
 
 
+@njit(cache=True, inline="always")
+def _scatter_rows(src, dst, s, p0, p1, com, scale, cls_of, cls_b, cfill, f0, f1, f2, hist, hs,
+                  half, nbins, binned, dtag):
+    """The counting sort of rows p0:p1 (species s) for _scatter, from the fill
+    pointers f0, f1, f2 of the first three classes (cfill for the others):
+    returns sum |x|^2, sum |x|^4 and the first three classes' maxima of |x|^2
+    (cls_b for the others).  ``binned`` is a constant at each call (inlined)."""
+    dim = len(dtag)
+    a2 = 0.0
+    a4 = 0.0
+    b0 = 0.0
+    b1 = 0.0
+    b2 = 0.0
+    for p in range(p0, p1):
+        m = cls_of[p]
+        if m == 0:
+            q = f0
+            f0 += _U1
+        elif m == 1:
+            q = f1
+            f1 += _U1
+        elif m == 2:
+            q = f2
+            f2 += _U1
+        else:
+            q = np.uint64(cfill[m])
+            cfill[m] = q + _U1
+        w = 0.0
+        for c in range(dim):
+            x = (src[p, c] - com[c]) * scale
+            dst[q, c] = x
+            w += x * x
+            if binned:
+                # (math.floor gives an int already: no int() call per component)
+                bi = math.floor(x * hs) + half
+                if 0 <= bi < nbins:
+                    hist[s, bi] += 1.0
+        a2 += w
+        a4 += w * w
+        # (comparisons, not max(): numba calls its max() out of line)
+        if m == 0:
+            if w > b0:
+                b0 = w
+        elif m == 1:
+            if w > b1:
+                b1 = w
+        elif m == 2:
+            if w > b2:
+                b2 = w
+        elif w > cls_b[s, m]:
+            cls_b[s, m] = w
+    return a2, a4, b0, b1, b2
+
+
 @njit(cache=True)
 def _scatter(src, dst, start, com, scale, cls_n, cls_of, cls_start, cls_b, cfill, e2, e4,
              hist, hscale, binned, dtag):
@@ -566,7 +624,6 @@ def _scatter(src, dst, start, com, scale, cls_n, cls_of, cls_start, cls_b, cfill
     bounds (max |x| of the members) and the moments sum |x|^2, sum |x|^4.
     If ``binned``, every component x of species s also counts in
     hist[s, floor(x hscale[s]) + B/2] (B bins; those outside are dropped)."""
-    dim = len(dtag)
     nk = cls_n.shape[1]
     nbins = hist.shape[1]
     half = nbins // 2
@@ -579,49 +636,20 @@ def _scatter(src, dst, start, com, scale, cls_n, cls_of, cls_start, cls_b, cfill
             pos += cls_n[s, m]
             cls_b[s, m] = 0.0
         cls_start[s, nk] = pos
-        a2 = 0.0
-        a4 = 0.0
         # fill pointers and maxima of the first three classes in registers (the
         # rows come in runs of one class: the branches are well predicted)
         f0 = np.uint64(cfill[0])
         f1 = np.uint64(cfill[1]) if nk > 1 else _U0
         f2 = np.uint64(cfill[2]) if nk > 2 else _U0
-        b0 = 0.0
-        b1 = 0.0
-        b2 = 0.0
-        for p in range(np.uint64(start[s]), np.uint64(start[s + 1])):
-            m = cls_of[p]
-            if m == 0:
-                q = f0
-                f0 += _U1
-            elif m == 1:
-                q = f1
-                f1 += _U1
-            elif m == 2:
-                q = f2
-                f2 += _U1
-            else:
-                q = np.uint64(cfill[m])
-                cfill[m] = q + _U1
-            w = 0.0
-            for c in range(dim):
-                x = (src[p, c] - com[c]) * scale
-                dst[q, c] = x
-                w += x * x
-                if binned:
-                    bi = int(math.floor(x * hs)) + half
-                    if 0 <= bi < nbins:
-                        hist[s, bi] += 1.0
-            a2 += w
-            a4 += w * w
-            if m == 0:
-                b0 = max(b0, w)
-            elif m == 1:
-                b1 = max(b1, w)
-            elif m == 2:
-                b2 = max(b2, w)
-            elif w > cls_b[s, m]:
-                cls_b[s, m] = w
+        # one loop with the histogram and one without (a constant argument)
+        if binned:
+            a2, a4, b0, b1, b2 = _scatter_rows(
+                src, dst, s, np.uint64(start[s]), np.uint64(start[s + 1]), com, scale, cls_of,
+                cls_b, cfill, f0, f1, f2, hist, hs, half, nbins, True, dtag)
+        else:
+            a2, a4, b0, b1, b2 = _scatter_rows(
+                src, dst, s, np.uint64(start[s]), np.uint64(start[s + 1]), com, scale, cls_of,
+                cls_b, cfill, f0, f1, f2, hist, hs, half, nbins, False, dtag)
         e2[s] = a2
         e4[s] = a4
         for m in range(min(nk, 3)):
@@ -753,9 +781,10 @@ def _collision_phase(cur, start, pi, pj, pk, ipk, ap, aq, counts, work, t, t_end
         e2i[sp] = 0.0
     if rate > 0.0:
         inv = 1.0 / rate
-        slot = 0
-        fill_from = 0
-        fill_n = 2 * HALF
+        # ring positions unsigned (no negative-index code on the ring arrays)
+        slot = _U0
+        fill_from = _U0
+        fill_n = _URING
         while True:
             for sl in range(fill_from, fill_from + fill_n):
                 # a main-stream candidate from the step's fixed tables: the
@@ -784,7 +813,7 @@ def _collision_phase(cur, start, pi, pj, pk, ipk, ap, aq, counts, work, t, t_end
                 _prefetch(cur, pw_, dim - 1)
                 _prefetch(cur, pu_, 0)
                 _prefetch(cur, pu_, dim - 1)
-            fill_n = 0
+            fill_n = _U0
             if t + inv > t_end:
                 break
             t += inv
@@ -797,13 +826,13 @@ def _collision_phase(cur, start, pi, pj, pk, ipk, ap, aq, counts, work, t, t_end
                 q = ring_q[slot]
                 bnd = ring_b[slot]
                 kmm = ring_kmm[slot]
-                slot = (slot + 1) & (2 * HALF - 1)
-                if slot & (HALF - 1) == 0:
+                slot = (slot + _U1) & _URING1
+                if slot & _UHALF1 == _U0:
                     # a half of the ring used up: refilled before the next
                     # candidate, in one go (no branch to mispredict; the rows
                     # are prefetched half a ring ahead)
-                    fill_from = (slot + HALF) & (2 * HALF - 1)
-                    fill_n = HALF
+                    fill_from = (slot + _UHALF) & _URING1
+                    fill_n = _UHALF
             else:
                 # overflow stream: a hot particle chosen by its excess bound
                 ok, p, q, kmm, bnd, s0, s1, s2, s3 = _overflow_candidate(
@@ -840,18 +869,27 @@ def _collision_phase(cur, start, pi, pj, pk, ipk, ap, aq, counts, work, t, t_end
             wq = 0.0
             wpo = 0.0
             wqo = 0.0
-            for c in range(dim):
-                x0 = cur[p, c]
-                wpo += x0 * x0
-                x1 = x0 - a * buf[c]
-                cur[p, c] = x1
-                wp += x1 * x1
-                if b != 0.0:
+            # (the test of b outside the loop over components: its sums then
+            # stay in registers)
+            if b != 0.0:
+                for c in range(dim):
+                    x0 = cur[p, c]
+                    wpo += x0 * x0
+                    x1 = x0 - a * buf[c]
+                    cur[p, c] = x1
+                    wp += x1 * x1
                     x0 = cur[q, c]
                     wqo += x0 * x0
                     x2 = x0 + b * buf[c]
                     cur[q, c] = x2
                     wq += x2 * x2
+            else:
+                for c in range(dim):
+                    x0 = cur[p, c]
+                    wpo += x0 * x0
+                    x1 = x0 - a * buf[c]
+                    cur[p, c] = x1
+                    wp += x1 * x1
             counts[i, j] += 1
             if average:
                 since = t - t_sweep
@@ -975,6 +1013,70 @@ def _record(r, rec_T, rec_q, temps, mass, work, dt, average, dtag):
 
 
 @njit(cache=True, inline="always")
+def _kick_rows(cur, s, p0, p1, amp, amp3, gaussian, edge2, nk, cls_n, cls_of, xsum, spare,
+               have, r3, s0, s1, s2, s3, zx, zr, dtag):
+    """The white-noise kick of rows p0:p1 (species s): returns the sums |v|^2 and
+    |v|^4 before the kick, |v|^2 after it, the first three momentum components,
+    the Gaussian kicks' spare half-word, the three-point kicks' word, the RNG
+    state; classes in cls_n (counts added), cls_of.  ``gaussian`` is a constant
+    at each call (inlined)."""
+    dim = len(dtag)
+    a2 = 0.0
+    a4 = 0.0
+    ak = 0.0
+    mo0 = 0.0
+    mo1 = 0.0
+    mo2 = 0.0
+    n0 = 0
+    for p in range(p0, p1):
+        w = 0.0
+        wk = 0.0
+        for c in range(dim):
+            x = cur[p, c]
+            w += x * x
+            if gaussian:
+                if have:
+                    h = spare
+                else:
+                    rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                    h = rr >> _U32
+                    spare = rr & _M32
+                have = not have
+                z, s0, s1, s2, s3 = _ziggurat(
+                    float(h >> _U7) * _TO_UNIT25 - 1.0, np.int64(h & _U127),
+                    ((h >> _U7) << _U39) | (h & _U127), s0, s1, s2, s3, zx, zr)
+                x += amp * z
+            else:
+                if c % 3 == 0:
+                    r3, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+                x += amp3 * three_point(r3 & _M21)
+                r3 >>= _U21
+            cur[p, c] = x
+            wk += x * x
+            # momentum in registers for the first three components
+            if c == 0:
+                mo0 += x
+            elif c == 1:
+                mo1 += x
+            elif c == 2:
+                mo2 += x
+            else:
+                xsum[s, c] += x
+        a2 += w
+        a4 += w * w
+        ak += wk
+        m = _speed_class(wk, edge2, s, nk)
+        # the first class counted in a register
+        if m == 0:
+            n0 += 1
+        else:
+            cls_n[s, m] += 1
+        cls_of[p] = m
+    cls_n[s, 0] += n0
+    return a2, a4, ak, mo0, mo1, mo2, spare, have, r3, s0, s1, s2, s3
+
+
+@njit(cache=True, inline="always")
 def _sweep_white_noise(cur, start, mass, tref, cedges, work, dt, noise, gaussian, mtot,
                        s0, s1, s2, s3, zx, zr, dtag):
     """White-noise sweep: one kick per component, the moments before it (e2b, e4b),
@@ -1002,54 +1104,19 @@ def _sweep_white_noise(cur, start, mass, tref, cedges, work, dt, noise, gaussian
         _class_edges(s, mass, tref, cedges, edge2)
         for m in range(nk):
             cls_n[s, m] = 0
-        a2 = 0.0
-        a4 = 0.0
-        ak = 0.0
-        mo0 = 0.0
-        mo1 = 0.0
-        mo2 = 0.0
         for c in range(dim):
             xsum[s, c] = 0.0
-        for p in range(np.uint64(start[s]), np.uint64(start[s + 1])):
-            w = 0.0
-            wk = 0.0
-            for c in range(dim):
-                x = cur[p, c]
-                w += x * x
-                if gaussian:
-                    if have:
-                        h = spare
-                    else:
-                        rr, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                        h = rr >> _U32
-                        spare = rr & _M32
-                    have = not have
-                    z, s0, s1, s2, s3 = _ziggurat(
-                        float(h >> _U7) * _TO_UNIT25 - 1.0, int(h & _U127),
-                        ((h >> _U7) << _U39) | (h & _U127), s0, s1, s2, s3, zx, zr)
-                    x += amp * z
-                else:
-                    if c % 3 == 0:
-                        r3, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                    x += amp3 * three_point(r3 & _M21)
-                    r3 >>= _U21
-                cur[p, c] = x
-                wk += x * x
-                # momentum in registers for the first three components
-                if c == 0:
-                    mo0 += x
-                elif c == 1:
-                    mo1 += x
-                elif c == 2:
-                    mo2 += x
-                else:
-                    xsum[s, c] += x
-            a2 += w
-            a4 += w * w
-            ak += wk
-            m = _speed_class(wk, edge2, s, nk)
-            cls_n[s, m] += 1
-            cls_of[p] = m
+        # one loop per kind of kick (a constant argument: no test of the kind,
+        # and no call of the ziggurat's slow branch, in the three-point loop,
+        # whose sums then stay in registers)
+        if gaussian:
+            a2, a4, ak, mo0, mo1, mo2, spare, have, r3, s0, s1, s2, s3 = _kick_rows(
+                cur, s, np.uint64(start[s]), np.uint64(start[s + 1]), amp, amp3, True, edge2,
+                nk, cls_n, cls_of, xsum, spare, have, r3, s0, s1, s2, s3, zx, zr, dtag)
+        else:
+            a2, a4, ak, mo0, mo1, mo2, spare, have, r3, s0, s1, s2, s3 = _kick_rows(
+                cur, s, np.uint64(start[s]), np.uint64(start[s + 1]), amp, amp3, False, edge2,
+                nk, cls_n, cls_of, xsum, spare, have, r3, s0, s1, s2, s3, zx, zr, dtag)
         e2b[s] = a2
         e4b[s] = a4
         e2k[s] = ak
