@@ -5,7 +5,6 @@ from __future__ import annotations
 import sys
 
 import click
-import numpy as np
 
 from granmix.cli._options import (dump_json, heating_from_options, mixture_from_options,
                                  species_options)

@@ -15,12 +15,16 @@ import math
 import numbers
 import re
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from granmix.errors import ParameterError
 from granmix.heating import HEATINGS, dsmc_heatings, heating_from_name, option_names
 from granmix.mixture import Mixture
+
+if TYPE_CHECKING:  # the spec module imports this one
+    from granmix.sweep._spec import SweepSpec
 
 __all__ = ["Grid", "GridPoint", "point_inputs", "build_point", "same_value",
            "theory_shape_check", "SPECIES_KEY", "PAIR_KEY"]
@@ -317,7 +321,7 @@ class Grid:
         and add the first-Sonine kurtoses ``<name>_a2``.  With a ``closure`` axis each
         point is solved with its own closure, and ``a2`` is kept (0 for gaussian)."""
         parts = [self.theory_chunk(chunk) for chunk in self.chunks()]
-        shape, n = self.shape, self.n_species
+        shape = self.shape
         out = {}
         for key in parts[0]:
             flat = np.concatenate([part[key] for part in parts])
