@@ -15,16 +15,12 @@ import math
 import numbers
 import re
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from granmix.errors import ParameterError
 from granmix.heating import HEATINGS, dsmc_heatings, heating_from_name, option_names
 from granmix.mixture import Mixture
-
-if TYPE_CHECKING:  # the spec module imports this one
-    from granmix.sweep._spec import SweepSpec
 
 __all__ = ["Grid", "GridPoint", "point_inputs", "build_point", "same_value",
            "theory_shape_check", "SPECIES_KEY", "PAIR_KEY"]
@@ -158,7 +154,7 @@ _BLAME = {
 class Grid:
     """The points of a :class:`SweepSpec`."""
 
-    def __init__(self, spec: "SweepSpec"):
+    def __init__(self, spec):  # a SweepSpec (whose module imports this one)
         self.spec = spec
         self.n_species = spec.n_species
 
