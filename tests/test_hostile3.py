@@ -379,6 +379,8 @@ ENGINES = [
     ("initial_temperatures", lambda sim: sim(M, WhiteNoise(), initial_temperatures=[1e308, 1e308])),
     ("initial_temperatures", lambda sim: sim(M, WhiteNoise(), initial_temperatures=["1", "1"])),
     ("initial_temperatures", lambda sim: sim(M, WhiteNoise(), initial_temperatures=[True, 1.0])),
+    # temperatures whose series' variances overflow (T2 = 1.7e300 at m2/m1 = 1e300)
+    ("noise", lambda sim: sim(Mixture.binary(1e300, restitution=0.9), WhiteNoise())),
     # collision rates that overflow: the DSMC run never ended
     ("diameter", lambda sim: sim(Mixture.create([1.0, 2.0], [1e300, 1.0], restitution=0.9),
                                  WhiteNoise())),
@@ -411,6 +413,31 @@ def test_engine_speed_range_keeps_ordinary_runs():
     loud = simulate(M, WhiteNoise(1e100), particles=200, collisions=4, burn_in=1, seed=2)
     base = simulate(M, WhiteNoise(1.0), particles=200, collisions=4, burn_in=1, seed=2)
     assert loud.temperature_ratio == pytest.approx(base.temperature_ratio, rel=1e-10)
+
+
+def test_checkpoint_that_is_no_path_is_refused():
+    from granmix.dsmc import simulate
+
+    refused("checkpoint", lambda: simulate(M, WhiteNoise(), particles=200, collisions=4,
+                                           burn_in=1, checkpoint=3))
+
+
+@pytest.mark.parametrize("make", ["missing", "garbage", "empty", "folder", "fifo", "none"])
+def test_open_results_of_what_is_no_results_file(tmp_path, make):
+    import os
+
+    from granmix.sweep import open_results
+
+    path = tmp_path / "r.nc"
+    if make == "garbage":
+        path.write_bytes(b"\x89HDF not really")
+    elif make == "empty":
+        path.write_bytes(b"")
+    elif make == "folder":
+        path.mkdir()
+    elif make == "fifo":
+        os.mkfifo(path)  # opening it to read would block for ever
+    refused("path", lambda: open_results(None if make == "none" else path))
 
 
 # --------------------------------------------------------------- explorer

@@ -42,6 +42,8 @@ def plot(results, x, hue, sel, out, logx, title, departure):
         raise ParameterError("results", f"{path} does not exist")
     try:
         ds = open_results(path)
+    except ParameterError as exc:  # the file named by the argument
+        raise ParameterError("results", exc.reason) from None
     except (OSError, ValueError) as exc:
         raise ParameterError("results", f"cannot read {path} as netCDF: {exc}") from None
     out = Path(out) if out is not None else path.with_suffix(".png")

@@ -620,6 +620,8 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
                   float(samples), workers)
     check_config(cfgs[0])  # validate everything here, before any process starts
     check_speed_range(mixture, heating, init)
+    if checkpoint is not None and not isinstance(checkpoint, (str, os.PathLike)):
+        raise ParameterError("checkpoint", f"give a file path, got {type(checkpoint).__name__}")
     paths = [None if checkpoint is None else replica_checkpoint_path(checkpoint, k, workers)
              for k in range(workers)]
     locks = [_checkpoint_lock(path, cfg, resume, force) for path, cfg in zip(paths, cfgs)
@@ -693,7 +695,10 @@ def check_speed_range(mixture, heating, initial_temperatures=None) -> None:
                      "mass")
     with np.errstate(over="ignore", under="ignore", divide="ignore"):
         speed2 = t0 / mixture.mass
-    low, high = SPEED2_RANGE
+    if not (np.all(t0 >= low) and np.all(t0 <= high)):  # the series' variances overflow
+        raise ParameterError(param, f"temperatures of {np.min(t0):.3g} to {np.max(t0):.3g}: "
+                                    f"the engines compute in the units given and hold {low:g} "
+                                    f"to {high:g}; rescale the masses or the heating")
     if not (np.all(speed2 >= low) and np.all(speed2 <= high)):
         raise ParameterError(param, f"thermal speeds^2 T_i/m_i of {np.min(speed2):.3g} to "
                                     f"{np.max(speed2):.3g}: the engines compute in the units "

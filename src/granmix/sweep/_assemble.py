@@ -272,10 +272,27 @@ def open_results(path, load: bool | None = None) -> xr.Dataset:
     (:func:`granmix._procs.available_memory`), lazily otherwise (a streamed grid of 10^8
     points: select a slice before using its values).
     """
+    from granmix.errors import ParameterError
+
+    if not isinstance(path, (str, Path)) and not hasattr(path, "__fspath__"):
+        raise ParameterError("path", f"give the path of a sweep's netCDF file, got "
+                                     f"{type(path).__name__}")
+    path = Path(path)
+    if not path.exists():
+        raise ParameterError("path", f"{path} does not exist")
+    if not path.is_file():
+        raise ParameterError("path", f"{path} is a folder, a device or a FIFO, not a file")
+    if load not in (None, True, False):
+        raise ParameterError("load", f"must be True, False or None, got {load!r}")
     # the integer variables keep their fill value undecoded (as in :func:`assemble`):
     # xarray's masking would turn them into floats, and 63-bit seeds are not floats
-    ds = xr.open_dataset(path, engine="h5netcdf",
-                         mask_and_scale={name: False for name in _INTEGER_VARS})
+    try:
+        ds = xr.open_dataset(path, engine="h5netcdf",
+                             mask_and_scale={name: False for name in _INTEGER_VARS})
+    except (OSError, ValueError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ParameterError("path", f"{path} is not a netCDF file granmix can read "
+                                     f"({reason})") from None
     if load is None:
         from granmix._procs import available_memory
 
