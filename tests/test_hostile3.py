@@ -440,6 +440,35 @@ def test_open_results_of_what_is_no_results_file(tmp_path, make):
     refused("path", lambda: open_results(None if make == "none" else path))
 
 
+def _sweep_calls(tmp_path):
+    import granmix.sweep as sweep
+
+    spec = sweep.parse_spec("[axes]\nalpha = [0.8, 0.9]\n")
+    out = tmp_path / "r.nc"
+    return [
+        ("spec", lambda: sweep.parse_spec(b"[axes]\nalpha = [0.9]\n")),
+        ("spec", lambda: sweep.parse_spec(None)),
+        ("spec", lambda: sweep.load_spec(None)),
+        ("spec", lambda: sweep.run_sweep(None, out)),
+        ("out", lambda: sweep.run_sweep(spec, None)),
+        ("workers", lambda: sweep.run_sweep(spec, out, workers=True)),
+        ("workers", lambda: sweep.run_sweep(spec, out, workers="2")),
+        ("engine", lambda: sweep.run_sweep(spec, out, engine=3)),
+        ("connect_timeout", lambda: sweep.run_sweep(spec, out, connect_timeout=np.nan)),
+        ("ds", lambda: sweep.write_csv({"a": 1}, tmp_path / "x.csv")),
+        ("ds", lambda: sweep.write_netcdf({"a": 1}, tmp_path / "x2.nc")),
+        ("task", lambda: sweep.evaluate_point(None)),
+        ("spec", lambda: sweep.assemble(None, None, {})),
+    ]
+
+
+@pytest.mark.parametrize("case", range(13))
+def test_sweep_functions_refuse_what_they_cannot_take(tmp_path, case):
+    param, call = _sweep_calls(tmp_path)[case]
+    refused(param, call)
+    assert not (tmp_path / "r.nc").exists()
+
+
 # --------------------------------------------------------------- explorer
 EXPLORE = [
     ({"mass": ",".join(["1"] * 51), "alpha": "0.9"}, "mass", "at most 50"),

@@ -234,8 +234,10 @@ def run_task(task: Task, engine=DEFAULT_ENGINE, progress=False) -> dict:
     A point without a steady state gives a record with ``success=False`` and NaN values.
     ``progress`` is passed to the engine.
     """
-    from granmix.errors import NoSteadyStateError
+    from granmix.errors import NoSteadyStateError, ParameterError
 
+    if not isinstance(task, Task):
+        raise ParameterError("task", f"give a granmix.runs.Task, got {type(task).__name__}")
     simulate = resolve_engine(engine)
     mixture = task.point.mixture()
     kwargs = dict(particles=task.size.particles, collisions=task.size.collisions,

@@ -246,6 +246,10 @@ def _positions(points, indices):
 
 def assemble(spec: SweepSpec, theory: dict | None, points: dict) -> xr.Dataset:
     """The Dataset of ``spec`` from the theory arrays and the stored DSMC records."""
+    if not isinstance(spec, SweepSpec):
+        from granmix.errors import ParameterError
+
+        raise ParameterError("spec", f"give a SweepSpec, got {type(spec).__name__}")
     shape, size = spec.shape, spec.n_points
     flat = None if theory is None else {
         key: np.asarray(v).reshape((size,) + np.shape(v)[len(shape):])
@@ -258,6 +262,7 @@ def assemble(spec: SweepSpec, theory: dict | None, points: dict) -> xr.Dataset:
 
 def write_netcdf(ds: xr.Dataset, path) -> None:
     """Write ``ds`` to ``path`` (h5netcdf) atomically."""
+    _check_dataset(ds)
     path = Path(path)
     with atomic_path(path) as tmp:
         ds.to_netcdf(tmp, engine="h5netcdf")
@@ -304,13 +309,20 @@ def open_results(path, load: bool | None = None) -> xr.Dataset:
         return ds.load()
 
 
+def _check_dataset(ds) -> None:
+    if not isinstance(ds, xr.Dataset):
+        from granmix.errors import ParameterError
+
+        raise ParameterError("ds", f"give an xarray.Dataset of a sweep, got {type(ds).__name__}")
+
+
 def write_csv(ds: xr.Dataset, path) -> None:
     """A flat table: one row per grid point, one column per axis and per value.
 
     Per-species variables give one column per species (``temperatures_1``,
     ...), collision counts one per pair (``dsmc_collision_counts_12``).
     """
-
+    _check_dataset(ds)
     dims = [d for d in ds.attrs.get("axes", "").split() if d]
     shape = tuple(ds.sizes[d] for d in dims)
     size = int(np.prod(shape, dtype=np.int64))

@@ -13,6 +13,7 @@ the fields of ``DSMCResult`` can stand in for it (the hook the tests use).
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
@@ -82,9 +83,24 @@ def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = 
     from granmix.sweep._assemble import assemble, open_results, write_csv, write_netcdf
     from granmix.sweep._stream import disk_needs, write_streamed
 
+    from granmix.errors import ParameterError
+
     if not isinstance(spec, SweepSpec):
         spec = load_spec(spec)
     say = log or (lambda line: None)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):
+        raise ParameterError("workers", f"must be an integer >= 1, got {workers!r}")
+    if not (isinstance(connect_timeout, (int, float)) and not isinstance(connect_timeout, bool)
+            and 0 < connect_timeout < float("inf")):
+        raise ParameterError("connect_timeout", f"must be a number of seconds > 0, got "
+                                                f"{connect_timeout!r}")
+    if not (isinstance(engine, str) and ":" in engine) and not callable(engine):
+        raise ParameterError("engine", f"give 'module:function' or a function, got "
+                                       f"{engine!r}")
+    if not isinstance(out, (str, os.PathLike)):
+        raise ParameterError("out", f"give the path of the netCDF file, got "
+                                    f"{type(out).__name__}")
     out = Path(out)
     chunk = grid_module.CHUNK if _chunk is None else int(_chunk)
     if chunk < 1:

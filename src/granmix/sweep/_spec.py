@@ -27,6 +27,7 @@ starts with the file, the line of the offending key and the parameter name,
 from __future__ import annotations
 
 import hashlib
+import os
 import json
 import math
 import re
@@ -263,6 +264,8 @@ def _canonical(data) -> str:
 # ----------------------------------------------------------------- loading
 def load_spec(path) -> SweepSpec:
     """Read and check the spec file at ``path``."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise SpecError("spec", f"give the path of a spec file, got {type(path).__name__}")
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8-sig")
@@ -278,6 +281,10 @@ def load_spec(path) -> SweepSpec:
 
 def parse_spec(text: str, source: str = "<spec>") -> SweepSpec:
     """Parse and check a spec given as TOML text."""
+    if not isinstance(text, str):
+        raise SpecError("spec", f"give the spec as TOML text (str), got {type(text).__name__}"
+                        + ("; decode it first" if isinstance(text, bytes) else ""),
+                        where=source)
     try:
         data = tomllib.loads(text)
     except RecursionError:
