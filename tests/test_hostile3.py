@@ -105,6 +105,8 @@ def test_numbers_of_every_kind_give_the_float_answer(value):
 #: (parameter named, call) for shapes, types and structures no builder can read
 SHAPES = [
     ("mass", lambda: Mixture.create([1.0, [2.0, 3.0]], restitution=0.9)),
+    ("mass", lambda: Mixture.create([], restitution=0.9)),
+    ("mass", lambda: Mixture.create(np.ones((2, 0)), restitution=0.9)),
     ("diameter", lambda: Mixture.create([1.0, 2.0], [1.0, [2.0]], restitution=0.9)),
     ("chi", lambda: Mixture.create([1.0, 2.0], restitution=0.9, correlation=["bmcsl"])),
     ("chi", lambda: Mixture.create(np.ones((3, 2)), restitution=0.9,

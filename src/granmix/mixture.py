@@ -214,6 +214,8 @@ def _species_array(name: str, value, n_species: int | None = None) -> np.ndarray
     arr = real_array(name, value)
     if arr.ndim == 0:
         raise ParameterError(name, "give one value per species")
+    if arr.shape[-1] == 0:
+        raise ParameterError(name, "give at least one species")
     if n_species is not None and arr.shape[-1] != n_species:
         raise ParameterError(
             name, f"expected {n_species} values (one per species), got {arr.shape[-1]}")
@@ -365,6 +367,8 @@ class Mixture:
                                      else "give an NxN matrix")
             object.__setattr__(self, name, arr)
         n = self.mass.shape[-1]
+        if n == 0:
+            raise ParameterError("mass", "give at least one species")
         for name in ("diameter", "number_density"):
             if getattr(self, name).shape[-1] != n:
                 raise ParameterError(name, f"expected {n} values (one per species), got "
