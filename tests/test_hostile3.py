@@ -105,6 +105,8 @@ def test_numbers_of_every_kind_give_the_float_answer(value):
 #: (parameter named, call) for shapes, types and structures no builder can read
 SHAPES = [
     ("mass", lambda: Mixture.create([1.0, [2.0, 3.0]], restitution=0.9)),
+    ("mass", lambda: Mixture.create([], restitution=0.9)),
+    ("mass", lambda: Mixture.create(np.ones((2, 0)), restitution=0.9)),
     ("diameter", lambda: Mixture.create([1.0, 2.0], [1.0, [2.0]], restitution=0.9)),
     ("chi", lambda: Mixture.create([1.0, 2.0], restitution=0.9, correlation=["bmcsl"])),
     ("chi", lambda: Mixture.create(np.ones((3, 2)), restitution=0.9,
@@ -379,6 +381,8 @@ ENGINES = [
     ("initial_temperatures", lambda sim: sim(M, WhiteNoise(), initial_temperatures=[1e308, 1e308])),
     ("initial_temperatures", lambda sim: sim(M, WhiteNoise(), initial_temperatures=["1", "1"])),
     ("initial_temperatures", lambda sim: sim(M, WhiteNoise(), initial_temperatures=[True, 1.0])),
+    # temperatures whose series' variances overflow (T2 = 1.7e300 at m2/m1 = 1e300)
+    ("noise", lambda sim: sim(Mixture.binary(1e300, restitution=0.9), WhiteNoise())),
     # collision rates that overflow: the DSMC run never ended
     ("diameter", lambda sim: sim(Mixture.create([1.0, 2.0], [1e300, 1.0], restitution=0.9),
                                  WhiteNoise())),
@@ -411,6 +415,60 @@ def test_engine_speed_range_keeps_ordinary_runs():
     loud = simulate(M, WhiteNoise(1e100), particles=200, collisions=4, burn_in=1, seed=2)
     base = simulate(M, WhiteNoise(1.0), particles=200, collisions=4, burn_in=1, seed=2)
     assert loud.temperature_ratio == pytest.approx(base.temperature_ratio, rel=1e-10)
+
+
+def test_checkpoint_that_is_no_path_is_refused():
+    from granmix.dsmc import simulate
+
+    refused("checkpoint", lambda: simulate(M, WhiteNoise(), particles=200, collisions=4,
+                                           burn_in=1, checkpoint=3))
+
+
+@pytest.mark.parametrize("make", ["missing", "garbage", "empty", "folder", "fifo", "none"])
+def test_open_results_of_what_is_no_results_file(tmp_path, make):
+    import os
+
+    from granmix.sweep import open_results
+
+    path = tmp_path / "r.nc"
+    if make == "garbage":
+        path.write_bytes(b"\x89HDF not really")
+    elif make == "empty":
+        path.write_bytes(b"")
+    elif make == "folder":
+        path.mkdir()
+    elif make == "fifo":
+        os.mkfifo(path)  # opening it to read would block for ever
+    refused("path", lambda: open_results(None if make == "none" else path))
+
+
+def _sweep_calls(tmp_path):
+    import granmix.sweep as sweep
+
+    spec = sweep.parse_spec("[axes]\nalpha = [0.8, 0.9]\n")
+    out = tmp_path / "r.nc"
+    return [
+        ("spec", lambda: sweep.parse_spec(b"[axes]\nalpha = [0.9]\n")),
+        ("spec", lambda: sweep.parse_spec(None)),
+        ("spec", lambda: sweep.load_spec(None)),
+        ("spec", lambda: sweep.run_sweep(None, out)),
+        ("out", lambda: sweep.run_sweep(spec, None)),
+        ("workers", lambda: sweep.run_sweep(spec, out, workers=True)),
+        ("workers", lambda: sweep.run_sweep(spec, out, workers="2")),
+        ("engine", lambda: sweep.run_sweep(spec, out, engine=3)),
+        ("connect_timeout", lambda: sweep.run_sweep(spec, out, connect_timeout=np.nan)),
+        ("ds", lambda: sweep.write_csv({"a": 1}, tmp_path / "x.csv")),
+        ("ds", lambda: sweep.write_netcdf({"a": 1}, tmp_path / "x2.nc")),
+        ("task", lambda: sweep.evaluate_point(None)),
+        ("spec", lambda: sweep.assemble(None, None, {})),
+    ]
+
+
+@pytest.mark.parametrize("case", range(13))
+def test_sweep_functions_refuse_what_they_cannot_take(tmp_path, case):
+    param, call = _sweep_calls(tmp_path)[case]
+    refused(param, call)
+    assert not (tmp_path / "r.nc").exists()
 
 
 # --------------------------------------------------------------- explorer

@@ -246,6 +246,10 @@ def _positions(points, indices):
 
 def assemble(spec: SweepSpec, theory: dict | None, points: dict) -> xr.Dataset:
     """The Dataset of ``spec`` from the theory arrays and the stored DSMC records."""
+    if not isinstance(spec, SweepSpec):
+        from granmix.errors import ParameterError
+
+        raise ParameterError("spec", f"give a SweepSpec, got {type(spec).__name__}")
     shape, size = spec.shape, spec.n_points
     flat = None if theory is None else {
         key: np.asarray(v).reshape((size,) + np.shape(v)[len(shape):])
@@ -258,6 +262,7 @@ def assemble(spec: SweepSpec, theory: dict | None, points: dict) -> xr.Dataset:
 
 def write_netcdf(ds: xr.Dataset, path) -> None:
     """Write ``ds`` to ``path`` (h5netcdf) atomically."""
+    _check_dataset(ds)
     path = Path(path)
     with atomic_path(path) as tmp:
         ds.to_netcdf(tmp, engine="h5netcdf")
@@ -272,10 +277,27 @@ def open_results(path, load: bool | None = None) -> xr.Dataset:
     (:func:`granmix._procs.available_memory`), lazily otherwise (a streamed grid of 10^8
     points: select a slice before using its values).
     """
+    from granmix.errors import ParameterError
+
+    if not isinstance(path, (str, Path)) and not hasattr(path, "__fspath__"):
+        raise ParameterError("path", f"give the path of a sweep's netCDF file, got "
+                                     f"{type(path).__name__}")
+    path = Path(path)
+    if not path.exists():
+        raise ParameterError("path", f"{path} does not exist")
+    if not path.is_file():
+        raise ParameterError("path", f"{path} is a folder, a device or a FIFO, not a file")
+    if load not in (None, True, False):
+        raise ParameterError("load", f"must be True, False or None, got {load!r}")
     # the integer variables keep their fill value undecoded (as in :func:`assemble`):
     # xarray's masking would turn them into floats, and 63-bit seeds are not floats
-    ds = xr.open_dataset(path, engine="h5netcdf",
-                         mask_and_scale={name: False for name in _INTEGER_VARS})
+    try:
+        ds = xr.open_dataset(path, engine="h5netcdf",
+                             mask_and_scale={name: False for name in _INTEGER_VARS})
+    except (OSError, ValueError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ParameterError("path", f"{path} is not a netCDF file granmix can read "
+                                     f"({reason})") from None
     if load is None:
         from granmix._procs import available_memory
 
@@ -287,13 +309,20 @@ def open_results(path, load: bool | None = None) -> xr.Dataset:
         return ds.load()
 
 
+def _check_dataset(ds) -> None:
+    if not isinstance(ds, xr.Dataset):
+        from granmix.errors import ParameterError
+
+        raise ParameterError("ds", f"give an xarray.Dataset of a sweep, got {type(ds).__name__}")
+
+
 def write_csv(ds: xr.Dataset, path) -> None:
     """A flat table: one row per grid point, one column per axis and per value.
 
     Per-species variables give one column per species (``temperatures_1``,
     ...), collision counts one per pair (``dsmc_collision_counts_12``).
     """
-
+    _check_dataset(ds)
     dims = [d for d in ds.attrs.get("axes", "").split() if d]
     shape = tuple(ds.sizes[d] for d in dims)
     size = int(np.prod(shape, dtype=np.int64))
