@@ -633,11 +633,9 @@ def _result(mixture, heating, method, shape, T, zeta, ok, messages, nfev, nit, r
         messages = np.where(lost, _MESSAGES["out of range"], np.asarray(messages, dtype=object))
         T = np.where(lost[..., None], np.nan, T)
         zeta = np.where(lost[..., None], np.nan, zeta)
-    # no steady state: no ratio (NaN, with the reason in ``message``), never a number,
-    # and no infinite temperature either
-    failed = ~np.asarray(ok, dtype=bool)[..., None]
-    T = np.where(failed & ~np.isfinite(T), np.nan, T)
-    zeta = np.where(failed & ~np.isfinite(zeta), np.nan, zeta)
+    # no steady state: no ratio (NaN, with the reason in ``message``), never a number
+    # (temperatures that grow without bound, as under white noise without
+    # dissipation, stay infinite: that is the answer)
     ratio = np.where(ok, ratio, np.nan)
     # one rule whatever the batch shape: every field is a numpy array of the batch
     # shape, 0-d for a single point (float(), bool(), str() and formatting work on it)
