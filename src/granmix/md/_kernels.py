@@ -91,6 +91,8 @@ def _pair_dt(pv, i, j, t, L0, L1, L2, best):
     """Time from t to contact of i (at time t) and j; INF if none or if the
     contact cannot come before ``best`` (then no square root is taken: the
     contact time c/(-b + sqrt(b^2 - u^2 c)) is at least c/(-2b) for c > 0)."""
+    j = np.uint64(j)  # indices >= 0: no wrap-around code for negative ones
+    i = np.uint64(i)
     tj = pv[j, 6] - t
     dx = _wrap(pv[j, 0] - pv[j, 3] * tj - pv[i, 0], L0)
     dy = _wrap(pv[j, 1] - pv[j, 4] * tj - pv[i, 1], L1)
@@ -116,50 +118,52 @@ def _pair_dt(pv, i, j, t, L0, L1, L2, best):
 
 
 # ------------------------------------------------------------------ heap
+# indices cast to unsigned where they are >= 0: numba then writes no
+# wrap-around code for negative ones (measured faster, docs/md.md)
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _sift_up(hk, hi, hpos, k):
-    key = hk[k]
-    it = hi[k]
+    key = hk[np.uint64(k)]
+    it = hi[np.uint64(k)]
     while k > 0:
         p = (k - 1) >> 1
-        if hk[p] <= key:
+        if hk[np.uint64(p)] <= key:
             break
-        hk[k] = hk[p]
-        hi[k] = hi[p]
-        hpos[hi[k]] = k
+        hk[np.uint64(k)] = hk[np.uint64(p)]
+        hi[np.uint64(k)] = hi[np.uint64(p)]
+        hpos[np.uint64(hi[np.uint64(k)])] = k
         k = p
-    hk[k] = key
-    hi[k] = it
-    hpos[it] = k
+    hk[np.uint64(k)] = key
+    hi[np.uint64(k)] = it
+    hpos[np.uint64(it)] = k
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _sift_down(hk, hi, hpos, k):
     n = hk.shape[0]
-    key = hk[k]
-    it = hi[k]
+    key = hk[np.uint64(k)]
+    it = hi[np.uint64(k)]
     while True:
         c = 2 * k + 1
         if c >= n:
             break
-        if c + 1 < n and hk[c + 1] < hk[c]:
+        if c + 1 < n and hk[np.uint64(c + 1)] < hk[np.uint64(c)]:
             c += 1
-        if hk[c] >= key:
+        if hk[np.uint64(c)] >= key:
             break
-        hk[k] = hk[c]
-        hi[k] = hi[c]
-        hpos[hi[k]] = k
+        hk[np.uint64(k)] = hk[np.uint64(c)]
+        hi[np.uint64(k)] = hi[np.uint64(c)]
+        hpos[np.uint64(hi[np.uint64(k)])] = k
         k = c
-    hk[k] = key
-    hi[k] = it
-    hpos[it] = k
+    hk[np.uint64(k)] = key
+    hi[np.uint64(k)] = it
+    hpos[np.uint64(it)] = k
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _heap_set(hk, hi, hpos, i, key):
-    k = hpos[i]
-    old = hk[k]
-    hk[k] = key
+    k = hpos[np.uint64(i)]
+    old = hk[np.uint64(k)]
+    hk[np.uint64(k)] = key
     if key < old:
         _sift_up(hk, hi, hpos, k)
     else:
@@ -180,14 +184,14 @@ def heapify(hk, hi, hpos, keys):
 # ------------------------------------------------------------- scanning
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _scan_cell(pv, head, nxt, i, c2, t, L0, L1, L2, best, bp):
-    j = head[c2]
+    j = head[np.uint64(c2)]
     while j >= 0:
         if j != i:
             dt = _pair_dt(pv, i, j, t, L0, L1, L2, best)
             if dt < best:
                 best = dt
                 bp = j
-        j = nxt[j]
+        j = nxt[np.uint64(j)]
     return best, bp
 
 
@@ -196,7 +200,8 @@ def _full_scan(pv, cc, head, nxt, i, t, g, ig):
     """Best (dt, partner) over the 3^d neighbour cells of i (i at time t)."""
     L0, L1, L2 = g[0], g[1], g[2]
     n0, n1, n2 = ig[0], ig[1], ig[2]
-    cx, cy, cz = cc[i, 0], cc[i, 1], cc[i, 2]
+    u = np.uint64(i)  # >= 0: no wrap-around code
+    cx, cy, cz = cc[u, 0], cc[u, 1], cc[u, 2]
     best = INF
     bp = -1
     for ox in range(-1, 2):
@@ -235,7 +240,8 @@ def _wrapc(c, n):
 def _layer_scan(pv, cc, head, nxt, i, t, g, ig, axis, up, best, bp):
     """Scan the layer of cells that became neighbours after a crossing."""
     L0, L1, L2 = g[0], g[1], g[2]
-    cx, cy, cz = cc[i, 0], cc[i, 1], cc[i, 2]
+    u = np.uint64(i)  # >= 0: no wrap-around code
+    cx, cy, cz = cc[u, 0], cc[u, 1], cc[u, 2]
     s = 1 if up else -1
     x0, x1 = (s, s) if axis == 0 else (-1, 1)
     y0, y1 = (s, s) if axis == 1 else (-1, 1)
@@ -256,6 +262,7 @@ def _cross_dt(pv, i, cc, g):
     """Time to leave the cell and the event code."""
     best = INF
     code = NONE
+    i = np.uint64(i)  # >= 0: no wrap-around code
     for k in range(3):
         v = pv[i, 3 + k]
         ck = cc[i, k]
@@ -278,25 +285,27 @@ def _cross_dt(pv, i, cc, g):
 def _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, hk, hi, hpos,
             dtc, pc):
     """Store the collision candidate and schedule i's earliest event."""
-    cand_t[i] = t + dtc
-    cand_p[i] = pc
+    u = np.uint64(i)  # indices >= 0: no wrap-around code
+    cand_t[u] = t + dtc
+    cand_p[u] = pc
     dtx, code = _cross_dt(pv, i, cc, g)
     tev = t + dtx
     p = code
     if t + dtc <= tev:
         tev = t + dtc
         p = pc
-    if kick_t[i] < tev:
-        tev = kick_t[i]
+    if kick_t[u] < tev:
+        tev = kick_t[u]
         p = KICK
-    ev_p[i] = p
+    ev_p[u] = p
     if p >= 0:
-        ev_cnt[i] = cnt[p]
+        ev_cnt[u] = cnt[np.uint64(p)]
     _heap_set(hk, hi, hpos, i, tev)
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _advance(pv, i, t):
+    i = np.uint64(i)  # >= 0: no wrap-around code
     dt = t - pv[i, 6]
     pv[i, 0] += pv[i, 3] * dt
     pv[i, 1] += pv[i, 4] * dt
@@ -355,22 +364,24 @@ def rebuild(pv, cell, cc, head, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p, can
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _move_cell(cell, head, nxt, prv, i, c2):
-    c = cell[i]
-    a = prv[i]
-    b = nxt[i]
+    u = np.uint64(i)  # indices >= 0 where used: no wrap-around code
+    v = np.uint64(c2)
+    c = cell[u]
+    a = prv[u]
+    b = nxt[u]
     if a >= 0:
-        nxt[a] = b
+        nxt[np.uint64(a)] = b
     else:
-        head[c] = b
+        head[np.uint64(c)] = b
     if b >= 0:
-        prv[b] = a
-    cell[i] = c2
-    prv[i] = -1
-    h = head[c2]
-    nxt[i] = h
+        prv[np.uint64(b)] = a
+    cell[u] = c2
+    prv[u] = -1
+    h = head[v]
+    nxt[u] = h
     if h >= 0:
-        prv[h] = i
-    head[c2] = i
+        prv[np.uint64(h)] = i
+    head[v] = i
 
 
 # ---------------------------------------------------- neighbour lists (3D dense)
@@ -387,8 +398,9 @@ def _scan_list(pv, nbr, nn, i, t, L0, L1, L2, best):
     """Best (dt, partner) over i's neighbour list (i at time t) among the
     contacts earlier than ``best``; partner -1 if none."""
     bp = -1
-    for q in range(nn[i]):
-        j = nbr[i, q]
+    u = np.uint64(i)  # >= 0: no wrap-around code
+    for q in range(nn[u]):
+        j = nbr[u, q]
         dt = _pair_dt(pv, i, j, t, L0, L1, L2, best)
         if dt < best:
             best = dt
@@ -399,6 +411,7 @@ def _scan_list(pv, nbr, nn, i, t, L0, L1, L2, best):
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _shell_dt(pv, ctr, i):
     """Time for i (at its own time) to reach the surface of its shell."""
+    i = np.uint64(i)  # >= 0: no wrap-around code
     dx = pv[i, 0] - ctr[i, 0]
     dy = pv[i, 1] - ctr[i, 1]
     dz = pv[i, 2] - ctr[i, 2]
@@ -740,7 +753,7 @@ def _rescan(lists, i, t, pv, ctr, nbr, nn, cc, head, nxt, cnt, ev_p, ev_cnt, can
         return
     dtc, pc = _full_scan(pv, cc, head, nxt, i, t, g, ig)
     if pc >= 0:
-        cand_cnt[i] = cnt[pc]
+        cand_cnt[np.uint64(i)] = cnt[np.uint64(pc)]
     _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, hk, hi, hpos, dtc, pc)
 
 
@@ -791,53 +804,55 @@ def run_steps(pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand
         vir[0] = 0.0
         while tally[T_COLL] < target:
             i = hi[0]
+            iu = np.uint64(i)  # indices >= 0: no wrap-around code
             t = hk[0]
             if t == INF:
                 break
             tally[T_EVENTS] += 1
-            p = ev_p[i]
+            p = ev_p[iu]
             if p >= 0:
-                if cnt[p] != ev_cnt[i]:
+                if cnt[np.uint64(p)] != ev_cnt[iu]:
                     tally[T_INVALID] += 1
                     _advance(pv, i, t)
                     _rescan(lists, i, t, pv, ctr, nbr, nn, cc, head, nxt, cnt, ev_p, ev_cnt,
                             cand_t, cand_p, cand_cnt, kick_t, hk, hi, hpos, g, ig)
                     continue
                 j = p
+                ju = np.uint64(j)
                 _advance(pv, i, t)
                 _advance(pv, j, t)
-                dx = _wrap(pv[j, 0] - pv[i, 0], L0)
-                dy = _wrap(pv[j, 1] - pv[i, 1], L1)
-                dz = _wrap(pv[j, 2] - pv[i, 2], L2)
+                dx = _wrap(pv[ju, 0] - pv[iu, 0], L0)
+                dy = _wrap(pv[ju, 1] - pv[iu, 1], L1)
+                dz = _wrap(pv[ju, 2] - pv[iu, 2], L2)
                 inv = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
                 nx = dx * inv
                 ny = dy * inv
                 nz = dz * inv
-                b = ((pv[j, 3] - pv[i, 3]) * nx + (pv[j, 4] - pv[i, 4]) * ny
-                     + (pv[j, 5] - pv[i, 5]) * nz)
+                b = ((pv[ju, 3] - pv[iu, 3]) * nx + (pv[ju, 4] - pv[iu, 4]) * ny
+                     + (pv[ju, 5] - pv[iu, 5]) * nz)
                 if b < 0.0:
-                    si = species[i]
-                    sj = species[j]
+                    si = species[iu]
+                    sj = species[ju]
                     a = alpha[si, sj]
-                    if a < 1.0 and (t - tlast[i] < tc or t - tlast[j] < tc):
+                    if a < 1.0 and (t - tlast[iu] < tc or t - tlast[ju] < tc):
                         a = 1.0
                         tally[T_TC] += 1
-                    tlast[i] = t
-                    tlast[j] = t
+                    tlast[iu] = t
+                    tlast[ju] = t
                     mi = mass[si]
                     mj = mass[sj]
                     f = (1.0 + a) * b / (mi + mj)
                     fi = mj * f
                     fj = mi * f
-                    pv[i, 3] += fi * nx
-                    pv[i, 4] += fi * ny
-                    pv[i, 5] += fi * nz
-                    pv[j, 3] -= fj * nx
-                    pv[j, 4] -= fj * ny
-                    pv[j, 5] -= fj * nz
-                    vir[0] -= (pv[i, 7] + pv[j, 7]) * mi * fi
-                    cnt[i] += 1
-                    cnt[j] += 1
+                    pv[iu, 3] += fi * nx
+                    pv[iu, 4] += fi * ny
+                    pv[iu, 5] += fi * nz
+                    pv[ju, 3] -= fj * nx
+                    pv[ju, 4] -= fj * ny
+                    pv[ju, 5] -= fj * nz
+                    vir[0] -= (pv[iu, 7] + pv[ju, 7]) * mi * fi
+                    cnt[iu] += 1
+                    cnt[ju] += 1
                     if si <= sj:
                         counts[si, sj] += 1
                     else:
@@ -873,29 +888,29 @@ def run_steps(pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand
                 code = CROSS - p
                 axis = code // 2
                 up = (code % 2) == 1
-                c3 = cc[i, axis]
+                c3 = cc[iu, axis]
                 if up:
                     c3 += 1
                     if c3 >= ig[axis]:
                         c3 = 0
-                        pv[i, axis] -= g[axis]
+                        pv[iu, axis] -= g[axis]
                 else:
                     c3 -= 1
                     if c3 < 0:
                         c3 = ig[axis] - 1
-                        pv[i, axis] += g[axis]
-                cc[i, axis] = c3
-                _move_cell(cell, head, nxt, prv, i, (cc[i, 0] * ig[1] + cc[i, 1]) * ig[2]
-                           + cc[i, 2])
-                pc = cand_p[i]
-                if pc >= 0 and cnt[pc] == cand_cnt[i] and cand_t[i] >= t:
-                    dtc = cand_t[i] - t
+                        pv[iu, axis] += g[axis]
+                cc[iu, axis] = c3
+                _move_cell(cell, head, nxt, prv, i, (cc[iu, 0] * ig[1] + cc[iu, 1]) * ig[2]
+                           + cc[iu, 2])
+                pc = cand_p[iu]
+                if pc >= 0 and cnt[np.uint64(pc)] == cand_cnt[iu] and cand_t[iu] >= t:
+                    dtc = cand_t[iu] - t
                     dtc, pc2 = _layer_scan(pv, cc, head, nxt, i, t, g, ig, axis, up, dtc, pc)
                     pc = pc2
                 else:
                     dtc, pc = _full_scan(pv, cc, head, nxt, i, t, g, ig)
                 if pc >= 0:
-                    cand_cnt[i] = cnt[pc]
+                    cand_cnt[iu] = cnt[np.uint64(pc)]
                 _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t,
                         hk, hi, hpos, dtc, pc)
             clock[0] = t
