@@ -1,0 +1,91 @@
+"""Paired A/B timing of two versions of the EDMD kernel in one process.
+
+Loads a previous ``_kernels.py`` (OLD, a file of another checkout, e.g. made by
+``git archive HEAD src | tar -x -C /tmp/md-old``) beside the installed one,
+melts one state with the installed engine, gives each kernel its own copy of
+it and alternates them step by step (order swapped every round), so that a
+change of the machine's load hits both alike.  Meant for changes that keep
+the trajectory (the two copies must end bitwise equal: checked) and the
+``run_steps`` arguments.  Prints the ratio of the CPU times summed over the
+rounds (new speed over old), the median and range of the per-round ratios and
+the two rates:
+
+    python benchmarks/md_ab.py /tmp/md-old/src/granmix/md/_kernels.py 10976 0.1 \\
+        [--coll 2] [--melt 30] [--rounds 30] [--ratio 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import time
+
+import numpy as np
+
+from granmix import Mixture
+from granmix.dsmc import _kernels as DK
+from granmix.md import _kernels as K
+from granmix.md import default_kicks
+from granmix.md._engine import Config, Replica
+
+#: run_steps arguments taken from the replica (then the tables, n_steps, k0, records)
+ARGS = ("pv", "ctr", "nbr", "nn", "species", "cnt", "ev_p", "ev_cnt", "cand_t", "cand_p",
+        "cand_cnt", "kick_t", "tlast", "cell", "cc", "head", "nxt", "prv", "hk", "hi", "hpos",
+        "rng", "clock", "counts", "tally", "hist", "vir", "mass", "alpha", "g", "ig", "fpar",
+        "ipar")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("old", help="path of the previous _kernels.py")
+    ap.add_argument("particles", type=int)
+    ap.add_argument("packing", type=float)
+    ap.add_argument("--coll", type=float, default=2.0, help="collisions per particle a round")
+    ap.add_argument("--melt", type=float, default=30.0, help="collisions per particle first")
+    ap.add_argument("--rounds", type=int, default=30)
+    ap.add_argument("--ratio", type=float, default=1.0, help="diameter ratio (binary)")
+    a = ap.parse_args(argv)
+    spec = importlib.util.spec_from_file_location("md_ab_old_kernels", a.old)
+    old = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(old)
+    if a.ratio == 1.0:
+        mix = Mixture.create([1.0], [1.0], [1.0], 1.0, dim=3, packing=a.packing)
+    else:
+        mix = Mixture.create([1.0, a.ratio ** 3], [1.0, a.ratio], [1.0, 1.0], 1.0, dim=3,
+                             packing=a.packing)
+    total = a.melt + a.coll * (a.rounds + 1)
+    rep = Replica(Config(mixture=mix, heating=None, particles=a.particles, collisions=total,
+                         burn_in=a.melt, step=a.coll, samples=total, seed=1, replica=0,
+                         kicks=default_kicks(mix)))
+    rep.fpar[0] = a.melt  # one step of melting, then steps of --coll
+    rep.advance(1)
+    rep.fpar[0] = a.coll
+    rec = [r[:1].copy() for r in rep._rec]
+    state = {name: [getattr(rep, k).copy() for k in ARGS] for name in ("old", "new")}
+    run = {"old": old.run_steps, "new": K.run_steps}
+    k0 = int(round(a.melt / a.coll))
+    step = {"old": k0, "new": k0}
+
+    def one(name):
+        p0 = time.process_time()
+        run[name](*state[name], DK.ZIG_X, DK.ZIG_R, 1, step[name], *rec)
+        step[name] += 1
+        return time.process_time() - p0
+
+    one("old"), one("new")  # compile (or load) and warm up
+    cpu = {"old": 0.0, "new": 0.0}
+    ratios = []
+    for r in range(a.rounds):
+        t = {name: one(name) for name in (("old", "new") if r % 2 == 0 else ("new", "old"))}
+        for name in t:
+            cpu[name] += t[name]
+        ratios.append(t["old"] / t["new"])
+    assert np.array_equal(state["old"][0], state["new"][0]), "the trajectories differ"
+    coll = a.coll * a.particles / 2 * a.rounds
+    print(f"N = {a.particles}, packing {a.packing}: speed new/old {cpu['old'] / cpu['new']:.3f} "
+          f"(rounds: median {np.median(ratios):.3f}, {min(ratios):.2f} to {max(ratios):.2f}); "
+          f"old {coll / cpu['old'] / 1e6:.3f}, new {coll / cpu['new'] / 1e6:.3f} M coll/s CPU")
+
+
+if __name__ == "__main__":
+    main()
