@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import sys
 import time
 
 import numpy as np
@@ -47,6 +48,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     spec = importlib.util.spec_from_file_location("md_ab_old_kernels", a.old)
     old = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = old  # importable by name: numba's cache reloads it so
     spec.loader.exec_module(old)
     if a.ratio == 1.0:
         mix = Mixture.create([1.0], [1.0], [1.0], 1.0, dim=3, packing=a.packing)
