@@ -96,3 +96,17 @@ def test_tracer_like_fraction_meets_the_tracer_limit():
     assert r.success
     assert _within(r.temperature_ratio, r.temperature_ratio_err, (1 + 0.6) / (2 + 5 * 0.4))
     assert _within(r.temperatures[1], r.temperatures_err[1], 1.0)
+
+
+@pytest.mark.slow
+def test_error_bars_of_a_heavy_species_over_seeds():
+    """Free cooling, m2/m1 = 50, 300 collisions per particle: the heavy grains'
+    temperature relaxes over tens of collisions, longer than the 8-collision
+    blocks.  The quoted error of gamma against the scatter of 20 seeds: 2.1-2.4
+    times too small from the full blocks alone, 1.6 with the blocked error."""
+    mix = Mixture.binary(50.0, 2.0, 0.25, 0.8, dim=3)
+    runs = [simulate(mix, FreeCooling(), particles=20000, collisions=300, seed=s)
+            for s in range(1, 21)]
+    ratios = np.array([r.temperature_ratio for r in runs])
+    quoted = np.mean([r.temperature_ratio_err for r in runs])
+    assert np.std(ratios, ddof=1) / quoted < 1.8

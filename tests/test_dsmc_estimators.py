@@ -146,3 +146,36 @@ def test_stationarity_flags_an_elastic_white_noise_run():
                    initial_temperatures=[1.0, 1.0])
     assert not res.success
     assert any("not stationary" in m for m in res.messages)
+
+
+def test_error_bar_of_a_run_short_against_its_correlation_time():
+    """300 steps of an AR(1) series with a correlation time of 20 steps (40 steps
+    integrated, longer than the 8-step blocks): the full blocks' error is 0.42
+    of the true one; the largest over block lengths L, 2L, 4L recovers 0.7 of
+    it, and stays within +15 % where the blocks are long enough."""
+    for n, phi, low, high in ((300, np.exp(-1 / 20), 0.6, 0.85), (300, 0.0, 0.95, 1.2),
+                              (3000, 0.9, 1.0, 1.25)):
+        rng = np.random.default_rng(5)
+        x = _ar1(rng, n, 400, phi)
+        new, means = [], []
+        for r in range(x.shape[1]):
+            blk, length, steps, sums = _online(x[:, r:r + 1])
+            m, e = E.blocked_mean_and_error([blk], length, steps, sums)
+            new.append(e[0])
+            means.append(m[0])
+            assert m[0] == E.pooled_mean_and_error(blk, length, steps, sums)[0][0]
+        assert low < np.mean(new) / np.std(means) < high, (n, phi)
+
+
+def test_blocked_errors_merge_each_replica_on_its_own():
+    """Two replicas: the merged levels pair blocks within a replica, never across."""
+    a = np.arange(6.0)[:, None]
+    b = 10 + np.arange(5.0)[:, None]
+    levels = E.block_levels([a, b])
+    assert [f for f, _ in levels] == [1, 2]  # 4L: 1 + 1 blocks < MIN_LEVEL_BLOCKS
+    assert np.array_equal(levels[1][1][:, 0], [0.5, 2.5, 4.5, 10.5, 12.5])
+    mean, err = E.blocked_mean_and_error([a, b], 1, 11, a.sum(0) + b.sum(0))
+    assert err[0] == max(E.pooled_mean_and_error(blk, f, 11, 0.0)[1][0] for f, blk in levels)
+    ratio, rerr = E.blocked_ratio_and_error([a[:, 0] + 1, b[:, 0]], [a[:, 0] + 2, b[:, 0] + 1],
+                                            1, 11, 1.0, 2.0)
+    assert ratio == 0.5 and rerr > 0

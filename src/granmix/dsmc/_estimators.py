@@ -22,7 +22,9 @@ from numba import njit
 
 __all__ = ["BATCHES", "batch_values", "mean_and_error", "ratio_and_error", "kurtosis_from_q",
            "BLOCKS", "SERIES_POINTS", "add_to_blocks", "add_to_series", "block_summary",
-           "pooled_mean_and_error", "pooled_ratio_and_error", "pool_blocks"]
+           "pooled_mean_and_error", "pooled_ratio_and_error", "pool_blocks", "ERROR_LEVELS",
+           "MIN_LEVEL_BLOCKS", "block_levels", "blocked_mean_and_error",
+           "blocked_ratio_and_error"]
 
 #: batches per replica for the batch-means error estimate
 BATCHES = 20
@@ -155,6 +157,51 @@ def pooled_ratio_and_error(num_blocks, den_blocks, length, steps, num_sum, den_s
         return ratio, float("nan")
     r = np.asarray(num_blocks, dtype=float) / np.asarray(den_blocks, dtype=float)
     return ratio, float(r.std(ddof=1) * np.sqrt(length / steps))
+
+
+#: block lengths L, 2L, 4L whose batch-means errors are compared
+ERROR_LEVELS = 3
+#: fewest blocks (all replicas together) a merged level needs to be compared
+MIN_LEVEL_BLOCKS = 5
+
+
+def block_levels(per_replica, levels: int = ERROR_LEVELS):
+    """[(factor f, pooled block means of f L steps)] for f = 1, 2, 4 ...: each
+    replica's consecutive full blocks averaged in pairs (an odd last one left
+    out), a merged level kept while all replicas together have at least
+    ``MIN_LEVEL_BLOCKS`` of its blocks."""
+    cur = [np.asarray(b, dtype=float) for b in per_replica]
+    out = []
+    for k in range(levels):
+        pooled = np.concatenate(cur)
+        if k and pooled.shape[0] < MIN_LEVEL_BLOCKS:
+            break
+        out.append((2**k, pooled))
+        cur = [0.5 * (b[0:len(b) // 2 * 2:2] + b[1:len(b) // 2 * 2:2]) for b in cur]
+    return out
+
+
+def blocked_mean_and_error(per_replica, length, steps, sums):
+    """:func:`pooled_mean_and_error` with the error the largest over the block
+    lengths of :func:`block_levels` (Flyvbjerg and Petersen's blocking: the
+    batch-means error grows with the block length until the blocks are longer
+    than the correlation time; a short run of a slowly relaxing species, e.g.
+    m2/m1 = 50, has blocks shorter than that).  ``per_replica``: each replica's
+    full-block means."""
+    mean = np.asarray(sums, dtype=float) / steps
+    errs = [pooled_mean_and_error(b, length * f, steps, sums)[1]
+            for f, b in block_levels(per_replica)]
+    return mean, np.max(errs, axis=0)
+
+
+def blocked_ratio_and_error(num_blocks, den_blocks, length, steps, num_sum, den_sum):
+    """:func:`pooled_ratio_and_error` with the error the largest over the block
+    lengths of :func:`block_levels` (see :func:`blocked_mean_and_error`);
+    ``num_blocks``, ``den_blocks``: each replica's full-block means."""
+    ratio = float(num_sum / den_sum)
+    errs = [pooled_ratio_and_error(n, d, length * f, steps, num_sum, den_sum)[1]
+            for (f, n), (_, d) in zip(block_levels(num_blocks), block_levels(den_blocks))]
+    return ratio, float(max(errs))
 
 
 def pool_blocks(replicas):

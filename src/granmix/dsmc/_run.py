@@ -969,23 +969,23 @@ def _combine(mixture, heating, summaries, cfg, seed, particles, workers, message
     success, message = stationarity(bT)
     if not success:
         messages = list(messages) + [message]
-    bT = np.concatenate(bT)
-    bq = np.concatenate(bq)
-    temps, temps_err = E.pooled_mean_and_error(bT, length, steps, sums[:ns])
-    q, q_err = E.pooled_mean_and_error(bq, length, steps, sums[ns:2 * ns])
+    # errors: the largest batch-means error over block lengths L, 2L, 4L
+    # (E.blocked_mean_and_error), each replica's blocks merged on its own
+    temps, temps_err = E.blocked_mean_and_error(bT, length, steps, sums[:ns])
+    q, q_err = E.blocked_mean_and_error(bq, length, steps, sums[ns:2 * ns])
     a2, a2_err = E.kurtosis_from_q(q, d), d / (d + 2.0) * q_err
     if ns >= 2:
-        ratio, ratio_err = E.pooled_ratio_and_error(bT[:, 0], bT[:, 1], length, steps,
-                                                    sums[0], sums[1])
+        ratio, ratio_err = E.blocked_ratio_and_error([b[:, 0] for b in bT],
+                                                     [b[:, 1] for b in bT], length, steps,
+                                                     sums[0], sums[1])
     else:
         ratio, ratio_err = float("nan"), float("nan")
     cooling, cooling_err = float("nan"), float("nan")
     if s0["mode"] == K.MODE_FREE_COOLING:
         # velocities rescaled by f each step of length dt; with all rates
         # proportional to sqrt(T), T(t) = (1 + zeta t/2)^-2, so zeta = 2 (f - 1)/dt
-        cooling, cooling_err = E.pooled_ratio_and_error(
-            2.0 * np.concatenate(blns), np.concatenate(bdt), length, steps,
-            2.0 * sums[2 * ns], sums[2 * ns + 1])
+        cooling, cooling_err = E.blocked_ratio_and_error(
+            [2.0 * b for b in blns], bdt, length, steps, 2.0 * sums[2 * ns], sums[2 * ns + 1])
     n_per = s0["n_per_species"]
     active = np.ones(ns, dtype=bool)
     if s0["bath"] >= 0:
