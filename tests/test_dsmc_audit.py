@@ -110,3 +110,31 @@ def test_error_bars_of_a_heavy_species_over_seeds():
     ratios = np.array([r.temperature_ratio for r in runs])
     quoted = np.mean([r.temperature_ratio_err for r in runs])
     assert np.std(ratios, ddof=1) / quoted < 1.8
+
+
+@pytest.mark.parametrize("dim,correlation", [(3, "bmcsl"), (2, "jenkins-mancini"), (4, "boltzmann")])
+def test_enskog_collision_counts_per_pair_of_three_species(dim, correlation):
+    """Elastic, three species of unequal masses, diameters and fractions (packing
+    0.3 where chi is not 1): the accepted collisions of every pair over the run
+    are N_i t n_j chi_ij sigma_ij^(d-1) beta_1 <g_ij> (i-i pairs: half), with
+    beta_1 = pi^((d-1)/2)/Gamma((d+1)/2) and <g_ij> = sqrt(2T/m_i + 2T/m_j)
+    Gamma((d+1)/2)/Gamma(d/2) at the Maxwellian T = 1, written out here."""
+    mix = Mixture.create([1.0, 4.0, 0.3], [1.0, 1.6, 0.6], [0.5, 0.2, 0.3], 1.0, dim=dim,
+                         correlation=correlation, packing=0.3 if correlation != "boltzmann"
+                         else None)
+    res = simulate(mix, None, particles=9000, collisions=40, burn_in=0, seed=9)
+    c = np.asarray(res.run.collision_counts, dtype=float)
+    n = np.array([4500, 1800, 2700])
+    chi = np.asarray(mix.pair_correlation)
+    if correlation != "boltzmann":
+        assert np.all(chi > 1.2)
+    sig = (mix.diameter[:, None] + mix.diameter[None, :]) / 2
+    mean_g = (np.sqrt(2 / mix.mass[:, None] + 2 / mix.mass[None, :])
+              * math.gamma((dim + 1) / 2) / math.gamma(dim / 2))
+    beta_1 = math.pi ** ((dim - 1) / 2) / math.gamma((dim + 1) / 2)
+    nu_ij = chi * sig ** (dim - 1) * beta_1 * mean_g * mix.number_density[None, :]
+    expected = n[:, None] * nu_ij * res.series.time[-1]
+    expected[np.diag_indices(3)] /= 2
+    # 4 Poisson standard deviations of each count (the smallest about 5000)
+    assert np.all(np.abs(c - expected) < 4 * np.sqrt(expected))
+    assert np.allclose(c, c.T)
