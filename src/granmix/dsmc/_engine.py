@@ -229,6 +229,26 @@ def check_config(config: Config) -> tuple[int, int, np.ndarray]:
     return mode, bath, counts
 
 
+def start_temperatures(config: ReplicaConfig, mixture: Mixture) -> np.ndarray:
+    """A replica's starting temperatures (either engine): ``initial_temperatures``
+    (checked by :func:`check_initial_temperatures`), 1 without heating, else the
+    theory's steady state of ``mixture`` where it is found (1 otherwise)."""
+    ns = mixture.n_species
+    if config.initial_temperatures is not None:
+        return np.asarray(config.initial_temperatures, dtype=float)
+    if config.heating is not None:
+        try:
+            from granmix.theory import steady_state
+            res = steady_state(mixture, config.heating)
+            tt = np.asarray(res.temperatures, dtype=float)
+            if bool(np.all(res.success)) and tt.shape == (ns,) and np.all(np.isfinite(tt)) \
+                    and np.all(tt > 0):
+                return tt
+        except (ValueError, ArithmeticError):
+            pass
+    return np.ones(ns)
+
+
 def check_initial_temperatures(value, ns: int) -> None:
     """``initial_temperatures`` of a replica (DSMC or EDMD): None, or ``ns`` finite
     values > 0 (ParameterError otherwise)."""
@@ -302,22 +322,7 @@ class Replica:
     # ---------------------------------------------------------- state
     def initial_temperatures(self) -> np.ndarray:
         cfg = self.config
-        ns = cfg.mixture.n_species
-        if cfg.initial_temperatures is not None:
-            t0 = np.asarray(cfg.initial_temperatures, dtype=float)  # checked: check_config
-        elif cfg.heating is None:
-            t0 = np.ones(ns)
-        else:
-            t0 = np.ones(ns)
-            try:
-                from granmix.theory import steady_state
-                res = steady_state(cfg.mixture, cfg.heating)
-                tt = np.asarray(res.temperatures, dtype=float)
-                if bool(np.all(res.success)) and tt.shape == (ns,) and np.all(np.isfinite(tt)) \
-                        and np.all(tt > 0):
-                    t0 = tt
-            except (ValueError, ArithmeticError):
-                pass
+        t0 = start_temperatures(cfg, cfg.mixture)
         if self.mode == K.MODE_BATH:
             t0 = t0.copy()
             t0[self.bath] = cfg.heating.temperature

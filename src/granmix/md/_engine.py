@@ -22,7 +22,8 @@ from granmix import _correlation as C
 from granmix.dsmc import _estimators as E
 from granmix.dsmc import _kernels as DK
 from granmix.dsmc._engine import (HIST_BINS, HIST_WIDTH, RECORD_STEPS, ReplicaConfig,
-                                  check_initial_temperatures, split_particles)
+                                  check_initial_temperatures, split_particles,
+                                  start_temperatures)
 from granmix.dsmc._engine import Replica as _DSMCReplica
 from granmix.heating import FreeCooling, WhiteNoise, md_heatings
 from granmix.md import _kernels as K
@@ -377,24 +378,10 @@ class Replica:
     # ---------------------------------------------------------- state
     def initial_temperatures(self) -> np.ndarray:
         cfg = self.config
-        ns = cfg.mixture.n_species
-        if cfg.initial_temperatures is not None:  # checked by check_config
-            return np.asarray(cfg.initial_temperatures, dtype=float)
-        if cfg.heating is None:
-            return np.ones(ns)
         mix = cfg.mixture
-        if self.chi_enskog is not None:
+        if self.chi_enskog is not None:  # the theory with the chi the run measures against
             mix = mix.replace(correlation=self.chi_enskog)
-        try:
-            from granmix.theory import steady_state
-            res = steady_state(mix, cfg.heating)
-            tt = np.asarray(res.temperatures, dtype=float)
-            if bool(np.all(res.success)) and tt.shape == (ns,) and np.all(np.isfinite(tt)) \
-                    and np.all(tt > 0):
-                return tt
-        except (ImportError, ValueError, ArithmeticError):
-            pass
-        return np.ones(ns)
+        return start_temperatures(cfg, mix)
 
     def _fresh_state(self):
         cfg = self.config
