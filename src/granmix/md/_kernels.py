@@ -121,6 +121,14 @@ def _pair_dt(pv, i, j, t, L0, L1, L2, best):
 # indices cast to unsigned where they are >= 0: numba then writes no
 # wrap-around code for negative ones (measured faster, docs/md.md)
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
+def _heap_put(hk, hi, hpos, k, key, it):
+    """The entry (time ``key``, particle ``it``) at heap slot k."""
+    hk[np.uint64(k)] = key
+    hi[np.uint64(k)] = it
+    hpos[np.uint64(it)] = k
+
+
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _sift_up(hk, hi, hpos, k):
     key = hk[np.uint64(k)]
     it = hi[np.uint64(k)]
@@ -128,13 +136,9 @@ def _sift_up(hk, hi, hpos, k):
         p = (k - 1) >> 1
         if hk[np.uint64(p)] <= key:
             break
-        hk[np.uint64(k)] = hk[np.uint64(p)]
-        hi[np.uint64(k)] = hi[np.uint64(p)]
-        hpos[np.uint64(hi[np.uint64(k)])] = k
+        _heap_put(hk, hi, hpos, k, hk[np.uint64(p)], hi[np.uint64(p)])
         k = p
-    hk[np.uint64(k)] = key
-    hi[np.uint64(k)] = it
-    hpos[np.uint64(it)] = k
+    _heap_put(hk, hi, hpos, k, key, it)
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
@@ -150,13 +154,9 @@ def _sift_down(hk, hi, hpos, k):
             c += 1
         if hk[np.uint64(c)] >= key:
             break
-        hk[np.uint64(k)] = hk[np.uint64(c)]
-        hi[np.uint64(k)] = hi[np.uint64(c)]
-        hpos[np.uint64(hi[np.uint64(k)])] = k
+        _heap_put(hk, hi, hpos, k, hk[np.uint64(c)], hi[np.uint64(c)])
         k = c
-    hk[np.uint64(k)] = key
-    hi[np.uint64(k)] = it
-    hpos[np.uint64(it)] = k
+    _heap_put(hk, hi, hpos, k, key, it)
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
