@@ -77,6 +77,16 @@ N_TALLY = 11
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
+def _into_box(x, L):
+    """A coordinate at most one box length L outside [0, L) brought into it."""
+    if x >= L:
+        return x - L
+    if x < 0.0:
+        return x + L
+    return x
+
+
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _wrap(dx, L):
     h = 0.5 * L
     if dx > h:
@@ -338,13 +348,7 @@ def rebuild(pv, cell, cc, head, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p, can
     for i in range(n):
         _advance(pv, i, t)
         for k in range(3):
-            L = g[k]
-            x = pv[i, k]
-            if x >= L:
-                x -= L
-            elif x < 0.0:
-                x += L
-            pv[i, k] = x
+            pv[i, k] = _into_box(pv[i, k], g[k])
         c = _cell_of(pv, i, g, ig, cc[i])
         cell[i] = c
         prv[i] = -1
@@ -471,12 +475,7 @@ def _reshell(i, pv, ctr, nbr, nn, cell, head, nxt, prv, g, ig, sj, sd, tally):
     s0 = g[6]
     eps = g[7]
     for k in range(3):
-        L = g[k]
-        x = pv[i, k]
-        if x >= L:
-            x -= L
-        elif x < 0.0:
-            x += L
+        x = _into_box(pv[i, k], g[k])
         pv[i, k] = x
         ctr[i, k] = x
     for q in range(nn[i]):
