@@ -591,6 +591,24 @@ def rebuild_lists(pv, ctr, nbr, nn, cell, head, nxt, prv, cnt, ev_p, ev_cnt, kic
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
+def _cell_order(cell, nc):
+    """The particles in the order of their cells, stable (a counting sort on
+    the cell index of each of ``nc`` cells): perm[new index] = old index."""
+    n = cell.shape[0]
+    start = np.zeros(nc + 1, dtype=np.int64)
+    for i in range(n):
+        start[cell[i] + 1] += 1
+    for c in range(nc):
+        start[c + 1] += start[c]
+    perm = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        c = cell[i]
+        perm[start[c]] = i
+        start[c] += 1
+    return perm
+
+
+@njit(cache=True, fastmath=FAST, error_model="numpy")
 def spatial_sort_lists(pv, ctr, nbr, nn, species, cnt, kick_t, tlast, cell, head, nxt, prv,
                        ev_p, ev_cnt, hk, hi, hpos, clock, g, tally):
     """Renumber the particles in the order of their cells (a counting sort on
@@ -598,19 +616,10 @@ def spatial_sort_lists(pv, ctr, nbr, nn, species, cnt, kick_t, tlast, cell, head
     and lists move with the particles), then reschedule every particle at
     the clock's time."""
     n = pv.shape[0]
-    nc = head.shape[0]
-    start = np.zeros(nc + 1, dtype=np.int64)
-    for i in range(n):
-        start[cell[i] + 1] += 1
-    for c in range(nc):
-        start[c + 1] += start[c]
-    perm = np.empty(n, dtype=np.int64)
+    perm = _cell_order(cell, head.shape[0])
     inv = np.empty(n, dtype=np.int32)
-    for i in range(n):
-        c = cell[i]
-        perm[start[c]] = i
-        inv[i] = start[c]
-        start[c] += 1
+    for k in range(n):
+        inv[perm[k]] = k
     pv[:] = pv[perm]
     ctr[:] = ctr[perm]
     species[:] = species[perm]
@@ -623,7 +632,7 @@ def spatial_sort_lists(pv, ctr, nbr, nn, species, cnt, kick_t, tlast, cell, head
     for i in range(n):
         for q in range(nn[i]):
             nbr[i, q] = inv[old[i, q]]
-    for c in range(nc):
+    for c in range(head.shape[0]):
         head[c] = -1
     for i in range(n - 1, -1, -1):  # lists in increasing order
         c = cell[i]
@@ -722,18 +731,7 @@ def spatial_sort(pv, species, cnt, kick_t, tlast, cell, cc, head, nxt, prv, ev_p
     """Renumber the particles in the order of their cells (a counting sort on
     the cell index, so that neighbours in space are near in memory), then
     rebuild the cell lists and the calendar at the clock's time."""
-    n = pv.shape[0]
-    nc = head.shape[0]
-    start = np.zeros(nc + 1, dtype=np.int64)
-    for i in range(n):
-        start[cell[i] + 1] += 1
-    for c in range(nc):
-        start[c + 1] += start[c]
-    perm = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        c = cell[i]
-        perm[start[c]] = i
-        start[c] += 1
+    perm = _cell_order(cell, head.shape[0])
     pv[:] = pv[perm]
     species[:] = species[perm]
     cnt[:] = cnt[perm]
