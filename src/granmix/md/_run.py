@@ -292,17 +292,22 @@ def _combine(mixture, heating, summaries, cfg, seed, particles, workers, message
     success, message = stationarity([b[:, col["T"]] for b in means])
     if not success:
         messages = list(messages) + [message]
-    blocks = np.concatenate(means)
-    temps, temps_err = E.pooled_mean_and_error(blocks[:, col["T"]], length, steps,
-                                               sums[col["T"]])
-    q, q_err = E.pooled_mean_and_error(blocks[:, col["q"]], length, steps, sums[col["q"]])
+    # errors as DSMC's: the largest batch-means error over block lengths L, 2L,
+    # 4L, each replica's blocks merged on its own (E.blocked_mean_and_error)
+
+    def mean(c):
+        return E.blocked_mean_and_error([b[:, c] for b in means], length, steps, sums[c])
+
+    temps, temps_err = mean(col["T"])
+    q, q_err = mean(col["q"])
     a2, a2_err = E.kurtosis_from_q(q, d), d / (d + 2.0) * q_err
-    zc, zc_err = E.pooled_mean_and_error(blocks[:, col["z"]], length, steps, sums[col["z"]])
+    zc, zc_err = mean(col["z"])
     zc, zc_err = float(zc), float(zc_err)
 
     def ratio(num, den):
-        return E.pooled_ratio_and_error(blocks[:, num], blocks[:, den], length, steps,
-                                        sums[num], sums[den])
+        return E.blocked_ratio_and_error([b[:, num] for b in means],
+                                         [b[:, den] for b in means], length, steps,
+                                         sums[num], sums[den])
     if ns >= 2:
         ratio_, ratio_err = ratio(col["T"].start, col["T"].start + 1)
     else:
