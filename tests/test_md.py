@@ -220,3 +220,25 @@ def test_neighbour_lists_and_cell_scans_follow_the_same_trajectory(monkeypatch, 
     assert c0 == c1
     assert t0 == pytest.approx(t1, rel=1e-9)
     assert np.allclose(v0, v1, rtol=1e-7, atol=1e-9)
+
+
+@pytest.mark.parametrize("phi,heating,alpha", [(0.1, None, 1.0), (0.3, None, 0.8),
+                                               (0.3, WhiteNoise(), 0.8), (0.4, None, 0.9)])
+def test_prefetching_changes_nothing(monkeypatch, phi, heating, alpha):
+    """The prefetches of large systems (FETCH_PARTICLES) are hints to the
+    cache only: with them forced on, a small run (cell scans, and neighbour
+    lists under white noise at 0.3 and at 0.4) ends in the same state bit for
+    bit as without."""
+    from granmix.md import _engine as E
+
+    mix = Mixture.create([1.0, 0.5], [1.0, 0.7], [1.0, 1.0], alpha, dim=3, packing=phi)
+    states = []
+    for on in (False, True):
+        monkeypatch.setattr(E, "FETCH_PARTICLES", 0 if on else 10**9)
+        rep = _replica(mix, heating, particles=500, collisions=3.0, step=0.5)
+        assert rep.ipar[8] == int(on)
+        assert rep.lists == (phi > 0.35 or heating is not None)
+        rep.advance(rep.n_steps)
+        states.append([np.asarray(getattr(rep, k)).tobytes() for k in rep.STATE])
+    assert states[0] == states[1]
+    assert int(rep.tally[K.T_COLL]) == round(rep.n_steps * 0.5 * 500 / 2)

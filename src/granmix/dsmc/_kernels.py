@@ -94,30 +94,36 @@ _URING = np.uint64(2 * HALF)
 _URING1 = np.uint64(2 * HALF - 1)
 
 
+def _prefetch_codegen(context, builder, signature, args):
+    """Code of a prefetch of ``arr[inds...]`` (args: the array, then one index per axis)."""
+    aty = signature.args[0]
+    ary = context.make_array(aty)(context, builder, args[0])
+    inds = [context.cast(builder, a, t, types.intp)
+            for a, t in zip(args[1:], signature.args[1:])]
+    ptr = cgutils.get_item_pointer2(
+        context, builder, data=ary.data, shape=cgutils.unpack_tuple(builder, ary.shape),
+        strides=cgutils.unpack_tuple(builder, ary.strides), layout=aty.layout, inds=inds,
+        wraparound=False, boundscheck=False)
+    i8p = ir.IntType(8).as_pointer()
+    i32 = ir.IntType(32)
+    fnty = ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32])
+    fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.prefetch.p0")
+    builder.call(fn, [builder.bitcast(ptr, i8p), ir.Constant(i32, 0), ir.Constant(i32, 3),
+                      ir.Constant(i32, 1)])
+    return context.get_dummy_value()
+
+
 @intrinsic
 def _prefetch(typingctx, arr, row, col):
     """Hint the CPU to fetch ``arr[row, col]`` into the cache (no fault, no effect
     on results; an index out of range is harmless)."""
-    sig = types.void(arr, row, col)
+    return types.void(arr, row, col), _prefetch_codegen
 
-    def codegen(context, builder, signature, args):
-        aty = signature.args[0]
-        ary = context.make_array(aty)(context, builder, args[0])
-        inds = [context.cast(builder, args[1], signature.args[1], types.intp),
-                context.cast(builder, args[2], signature.args[2], types.intp)]
-        ptr = cgutils.get_item_pointer2(
-            context, builder, data=ary.data, shape=cgutils.unpack_tuple(builder, ary.shape),
-            strides=cgutils.unpack_tuple(builder, ary.strides), layout=aty.layout, inds=inds,
-            wraparound=False, boundscheck=False)
-        i8p = ir.IntType(8).as_pointer()
-        i32 = ir.IntType(32)
-        fnty = ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32])
-        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.prefetch.p0")
-        builder.call(fn, [builder.bitcast(ptr, i8p), ir.Constant(i32, 0), ir.Constant(i32, 3),
-                          ir.Constant(i32, 1)])
-        return context.get_dummy_value()
 
-    return sig, codegen
+@intrinsic
+def _prefetch1(typingctx, arr, i):
+    """The same for ``arr[i]`` of a one-dimensional array."""
+    return types.void(arr, i), _prefetch_codegen
 
 
 # ----------------------------------------------------------------- RNG

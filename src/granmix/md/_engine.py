@@ -58,6 +58,11 @@ LIST_PACKING_NOISE = 0.25
 #: neighbour shells: the default skin is such that the largest particle's
 #: shell would hold this many other centres in an ideal gas
 SHELL_NEIGHBOURS = 8.0
+#: from this number of particles on, the event loop prefetches the data of the
+#: next event's particle, the partner's row and the cell-list heads around the
+#: two particles of a collision (docs/md.md, Speed: paired A/B 1.10-1.21 at
+#: 1.08e5 and 1e6 particles, 0.91-0.94 at 10,976, where the state is cached)
+FETCH_PARTICLES = 50_000
 #: margin of the neighbour criterion, in largest diameters (rounding)
 SHELL_EPS = 1e-9
 #: collisions per particle between two spatial sorts (particles renumbered in
@@ -359,8 +364,9 @@ class Replica:
         recenter = max(1, int(round(cfg.recenter / cfg.step)))
         m = int(max(2, min(8, math.floor((n / 20.0) ** (1.0 / d)))))
         sort_every = max(1, int(round(SORT_EVERY * n / 2)))
+        fetch = int(n >= FETCH_PARTICLES)
         self.ipar = np.array([self.mode, d, self.n_burn, recenter, 1, m, sort_every,
-                              int(self.lists)], dtype=np.int64)
+                              int(self.lists), fetch], dtype=np.int64)
         # the homogeneity indices are averaged over the steps from here on
         self.late_from = self.n_burn + self.n_prod // 2
         ns = len(self.mass)

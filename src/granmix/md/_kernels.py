@@ -34,7 +34,7 @@ import math
 import numpy as np
 from numba import njit
 
-from granmix.dsmc._kernels import _next, _normal, _unit
+from granmix.dsmc._kernels import _next, _normal, _prefetch, _prefetch1, _unit
 
 #: floating-point licences of the kernels: fused multiply-adds, reciprocals,
 #: no signed zeros (never "no infinities": INF marks "no event")
@@ -73,7 +73,8 @@ N_TALLY = 11
 # fpar: 0 step (collisions per particle), 1 xi0^2, 2 kick rate, 3 T target,
 #       4 tc, 5 hist width, 6 volume
 # ipar: 0 mode, 1 dim, 2 n_burn, 3 recenter every, 4 hist on, 5 coarse m,
-#       6 collisions between two spatial sorts (0: never), 7 neighbour lists (0: cells)
+#       6 collisions between two spatial sorts (0: never), 7 neighbour lists (0: cells),
+#       8 prefetching (0: none; see run_steps)
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
@@ -755,6 +756,46 @@ def _rescan(lists, i, t, pv, ctr, nbr, nn, cc, head, nxt, cnt, ev_p, ev_cnt, can
     _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, hk, hi, hpos, dtc, pc)
 
 
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
+def _look_ahead(lists, pv, nbr, cc, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt, kick_t, hk,
+                hi, hpos):
+    """Start fetching the data of the particle of the next event into the cache
+    while this one runs: the next event is most likely the earlier child of the
+    root (prefetches only: no effect on results)."""
+    if hk.shape[0] < 3:
+        return
+    k = 1 if hk[1] <= hk[2] else 2
+    u = np.uint64(hi[k])
+    _prefetch(pv, u, 0)
+    _prefetch(pv, u, 7)
+    _prefetch1(ev_p, u)
+    _prefetch1(ev_cnt, u)
+    _prefetch1(cnt, u)
+    _prefetch1(hpos, u)
+    _prefetch1(kick_t, u)
+    if lists:
+        _prefetch(nbr, u, 0)
+        _prefetch(nbr, u, nbr.shape[1] - 1)
+    else:
+        _prefetch(cc, u, 0)
+        _prefetch1(cand_t, u)
+        _prefetch1(cand_p, u)
+        _prefetch1(cand_cnt, u)
+
+
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
+def _fetch_cells(cc, head, i, ig):
+    """Start fetching the cell-list heads of the 3^d cells around i (prefetches)."""
+    u = np.uint64(i)
+    cx, cy, cz = cc[u, 0], cc[u, 1], cc[u, 2]
+    z2 = _wrapc(cz + ig[3], ig[2])
+    for ox in range(-1, 2):
+        x2 = _wrapc(cx + ox, ig[0])
+        for oy in range(-1, 2):
+            y2 = _wrapc(cy + oy, ig[1])
+            _prefetch1(head, np.uint64((x2 * ig[1] + y2) * ig[2] + z2))
+
+
 # ------------------------------------------------------------- main loop
 @njit(cache=True, fastmath=FAST, error_model="numpy")
 def run_steps(pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt, kick_t,
@@ -771,8 +812,11 @@ def run_steps(pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand
     the target temperature once the mixture temperature fell below a
     quarter of it) with a full rebuild of the event calendar.  ipar[7] != 0:
     neighbour lists (ctr, nbr, nn; shell exits) instead of the cell scans
-    (cc, cand_*; cell crossings).  Stops early if a neighbour list overflows
-    (tally[T_OVERFLOW] > 0).
+    (cc, cand_*; cell crossings).  ipar[8] != 0: each event starts fetching
+    the data of the next event's particle (``_look_ahead``), the partner's row
+    and the cell-list heads around both particles (``_fetch_cells``) into the
+    cache; prefetches only, no effect on results.  Stops early if a neighbour
+    list overflows (tally[T_OVERFLOW] > 0).
     """
     n = pv.shape[0]
     ns = mass.shape[0]
@@ -792,6 +836,7 @@ def run_steps(pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand
     ucom = np.empty(3)
     sort_every = ipar[6]
     lists = ipar[7] != 0
+    fetch = ipar[8] != 0
     scr_j = np.empty(n if lists else 1, dtype=np.int32)  # scratch of _reshell
     scr_d = np.empty(n if lists else 1)
     for ks in range(n_steps):
@@ -807,8 +852,17 @@ def run_steps(pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand
             if t == INF:
                 break
             tally[T_EVENTS] += 1
+            if fetch:
+                _look_ahead(lists, pv, nbr, cc, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt,
+                            kick_t, hk, hi, hpos)
+                if not lists:
+                    _fetch_cells(cc, head, i, ig)
             p = ev_p[iu]
             if p >= 0:
+                if fetch:
+                    _prefetch(pv, np.uint64(p), 0)
+                    _prefetch(pv, np.uint64(p), 7)
+                    _prefetch(cc, np.uint64(p), 0)
                 if cnt[np.uint64(p)] != ev_cnt[iu]:
                     tally[T_INVALID] += 1
                     _advance(pv, i, t)
@@ -817,6 +871,8 @@ def run_steps(pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand
                     continue
                 j = p
                 ju = np.uint64(j)
+                if fetch and not lists:
+                    _fetch_cells(cc, head, j, ig)
                 _advance(pv, i, t)
                 _advance(pv, j, t)
                 dx = _wrap(pv[ju, 0] - pv[iu, 0], L0)
