@@ -61,7 +61,7 @@ SHELL_NEIGHBOURS = 8.0
 #: from this number of particles on, the event loop prefetches the data of the
 #: next event's particle, the partner's row and the cell-list heads around the
 #: two particles of a collision (docs/md.md, Speed: paired A/B 1.10-1.21 at
-#: 1.08e5 and 1e6 particles, 0.91-0.94 at 10,976, where the state is cached)
+#: 1.08e5 and 1e6 particles, 0.88-0.96 at 10,976, where the state is cached)
 FETCH_PARTICLES = 50_000
 #: margin of the neighbour criterion, in largest diameters (rounding)
 SHELL_EPS = 1e-9
