@@ -502,12 +502,25 @@ def _reshell(i, pv, ctr, nbr, nn, cell, head, nxt, prv, g, ig, sj, sd, tally):
     ri = pv[i, 7]
     lim0 = ri + s0 + eps
     xi, yi, zi = ctr[i, 0], ctr[i, 1], ctr[i, 2]
+    # a neighbour cell farther from i's centre than a cell width (at least the
+    # longest neighbour range) holds no candidate: skipped (about a quarter of
+    # the 27 cells on average; the same lists, fewer centres looked at)
+    w = min(g[3], g[4], g[5])
+    w2 = w * w
+    lx, hx = max(xi - cx * g[3], 0.0), max((cx + 1) * g[3] - xi, 0.0)
+    ly, hy = max(yi - cy * g[4], 0.0), max((cy + 1) * g[4] - yi, 0.0)
+    lz, hz = max(zi - cz * g[5], 0.0), max((cz + 1) * g[5] - zi, 0.0)
     for ox in range(-1, 2):
         x2 = _wrapc(cx + ox, ig[0])
+        ex = lx if ox < 0 else hx if ox > 0 else 0.0
         for oy in range(-1, 2):
             y2 = _wrapc(cy + oy, ig[1])
+            ey = ly if oy < 0 else hy if oy > 0 else 0.0
             base = (x2 * ig[1] + y2) * ig[2]
             for oz in range(ig[3], ig[4] + 1):
+                ez = lz if oz < 0 else hz if oz > 0 else 0.0
+                if ex * ex + ey * ey + ez * ez >= w2:
+                    continue
                 j = head[base + _wrapc(cz + oz, ig[2])]
                 while j >= 0:
                     if j != i:
