@@ -20,7 +20,10 @@ prints that).  Ratios granmix/peer are printed, of CPU-time rates measured
 back to back in this run (on a loaded machine the wall-time rates depend on
 what else runs; the CPU time much less).
 
-    python benchmarks/md_bench.py [--quick] [--scaling 1e4 1e5 1e6]
+    python benchmarks/md_bench.py [--quick] [--scaling 1e4 1e5 1e6] [--repeat K]
+
+With ``--repeat K`` each point is timed K times (granmix and the peer
+alternating) and the fastest of each is kept.
 """
 
 from __future__ import annotations
@@ -45,22 +48,35 @@ MELT_SCALING = 5.0
 
 
 def build(particles, packing, ratio=1.0, alpha=1.0, heating=None, seed=1, collisions=10.0,
-          melt=MELT):
+          melt=MELT, steps=1):
+    """A melted replica with ``steps`` timed steps of ``collisions`` per particle."""
     if ratio == 1.0:
         mix = Mixture.create([1.0], [1.0], [1.0], alpha, dim=3, packing=packing)
     else:
         mix = Mixture.create([1.0, ratio ** 3], [1.0, ratio], [1.0, 1.0], alpha, dim=3,
                              packing=packing)
-    cfg = Config(mixture=mix, heating=heating, particles=particles, collisions=collisions,
-                 burn_in=melt, step=collisions, samples=collisions, seed=seed, replica=0,
-                 kicks=default_kicks(mix))
+    cfg = Config(mixture=mix, heating=heating, particles=particles,
+                 collisions=collisions * steps, burn_in=melt, step=collisions,
+                 samples=collisions * steps, seed=seed, replica=0, kicks=default_kicks(mix))
     rep = Replica(cfg)
     rep.advance(rep.n_burn)  # melt the lattice
     return rep
 
 
-def timed(rep):
-    """(collisions per CPU second, per wall second, events per collision)."""
+def timed(rep, repeat=1, between=None):
+    """(collisions per CPU second, per wall second, events per collision): the
+    fastest of ``repeat`` steps (``between()`` called after each, e.g. the peer's
+    run, so that the two alternate)."""
+    best = None
+    for _ in range(repeat):
+        r = _timed_step(rep)
+        best = r if best is None or r[0] > best[0] else best
+        if between is not None:
+            between()
+    return best
+
+
+def _timed_step(rep):
     c0, e0 = int(rep.tally[0]), int(rep.tally[1])
     w0, p0 = time.perf_counter(), time.process_time()
     rep.advance(1)
@@ -88,7 +104,13 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer collisions (smoke run)")
     ap.add_argument("--scaling", nargs="*", type=float, default=[1e4, 1e5, 1e6])
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="time each point this many times, alternating with the peer, and "
+                         "keep the fastest of each (single runs scatter by 0.05-0.3)")
     args = ap.parse_args(argv)
+    if args.repeat < 1:
+        ap.error("--repeat: at least 1")
+    k = args.repeat
     per = 4.0 if args.quick else 20.0
     build(500, 0.3, collisions=2.0, melt=2.0)  # compile
     print(f"{'configuration':<38} {'M coll/s cpu':>12} {'(wall)':>8} {'events/coll':>11} "
@@ -99,19 +121,22 @@ def main(argv=None):
     elastic_binary = {}
     for n, phi, ratio in points:
         coll = per if n < 50000 else per / 4
-        rep = build(n, phi, ratio, collisions=coll)
-        cps, wps, epc = timed(rep)
+        rep = build(n, phi, ratio, collisions=coll, steps=k)
+        rates = []
+        cps, wps, epc = timed(rep, k, lambda: rates.append(
+            peer(n, phi, ratio, max(coll * n / 2, 1e6))))  # >= 1 s: CPU clock ticks
         if ratio != 1.0:
             elastic_binary[phi] = cps
-        p = peer(n, phi, ratio, max(coll * n / 2, 1e6))  # >= 1 s: CPU clock ticks
+        p = None if rates[0] is None else max(rates)
         name = f"{n} one species phi={phi}" if ratio == 1 else f"{n} binary 0.6 phi={phi}"
         print(f"{name:<38} {cps / 1e6:>12.3f} {wps / 1e6:>8.3f} {epc:>11.2f} "
               f"{state_bytes(rep):>10.0f} "
               f"{'-' if p is None or p != p else f'{p / 1e6:.3f}':>9} "
               f"{'-' if p is None or p != p else f'{cps / p:.2f}':>6}")
     for phi in (0.3,):
-        rep = build(10976, phi, 0.6, alpha=0.9, heating=WhiteNoise(), collisions=per)
-        cps, wps, epc = timed(rep)
+        rep = build(10976, phi, 0.6, alpha=0.9, heating=WhiteNoise(), collisions=per,
+                    steps=k)
+        cps, wps, epc = timed(rep, k)
         print(f"{f'10976 binary 0.6 phi={phi} a=0.9 white':<38} {cps / 1e6:>12.3f} "
               f"{wps / 1e6:>8.3f} {epc:>11.2f} {state_bytes(rep):>10.0f}   "
               f"vs elastic binary: {cps / elastic_binary[phi]:.2f}")
@@ -121,8 +146,8 @@ def main(argv=None):
         for n in args.scaling:
             n = int(n)
             coll = max(1.0, min(per, 4e6 / n))
-            rep = build(n, 0.3, collisions=coll, melt=MELT_SCALING)
-            cps, wps, epc = timed(rep)
+            rep = build(n, 0.3, collisions=coll, melt=MELT_SCALING, steps=k)
+            cps, wps, epc = timed(rep, k)
             ns = 1e9 / cps
             base = base or ns
             print(f"  N = {n:>8}: {ns:8.0f} ns per collision (x{ns / base:.2f}), "
