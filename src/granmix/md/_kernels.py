@@ -875,7 +875,8 @@ def run_steps(pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand
                 if fetch:
                     _prefetch(pv, np.uint64(p), 0)
                     _prefetch(pv, np.uint64(p), 7)
-                    _prefetch(cc, np.uint64(p), 0)
+                    if not lists:  # cc has no rows with neighbour lists
+                        _prefetch(cc, np.uint64(p), 0)
                 if cnt[np.uint64(p)] != ev_cnt[iu]:
                     tally[T_INVALID] += 1
                     _advance(pv, i, t)
