@@ -29,6 +29,7 @@ skipped and both particles are rescheduled.
 
 from __future__ import annotations
 
+import inspect
 import math
 
 import numpy as np
@@ -811,11 +812,10 @@ def _fetch_cells(cc, head, i, ig):
 
 # ------------------------------------------------------------- main loop
 @njit(cache=True, fastmath=FAST, error_model="numpy")
-def run_steps(pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt, kick_t,
-              tlast,
-              cell, cc, head, nxt, prv, hk, hi, hpos, rng, clock, counts, tally, hist, vir,
-              mass, alpha, g, ig, fpar, ipar, zx, zr, n_steps, k0,
-              rec_t, rec_T, rec_q, rec_vir, rec_T0, rec_flow, rec_dens, rec_c):
+def _steps(lists_t, fetch_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt,
+           kick_t, tlast, cell, cc, head, nxt, prv, hk, hi, hpos, rng, clock, counts, tally, hist,
+           vir, mass, alpha, g, ig, fpar, ipar, zx, zr, n_steps, k0, rec_t, rec_T, rec_q, rec_vir,
+           rec_T0, rec_flow, rec_dens, rec_c):
     """Run ``n_steps`` steps of ``fpar[0]`` collisions per particle each.
 
     At each step's end: the species temperatures and q about the centre of
@@ -823,14 +823,20 @@ def run_steps(pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand
     recorded; then the heating's global action (white noise: centre-of-mass
     velocity removed every ipar[3] steps; free cooling: velocities rescaled to
     the target temperature once the mixture temperature fell below a
-    quarter of it) with a full rebuild of the event calendar.  ipar[7] != 0:
-    neighbour lists (ctr, nbr, nn; shell exits) instead of the cell scans
-    (cc, cand_*; cell crossings).  ipar[8] != 0: each event starts fetching
-    the data of the next event's particle (``_look_ahead``), the partner's row
-    and the cell-list heads around both particles (``_fetch_cells``) into the
-    cache; prefetches only, no effect on results.  Stops early if a neighbour
+    quarter of it) with a full rebuild of the event calendar.  ``lists_t`` and
+    ``fetch_t`` are empty or one-element tuples: their lengths, constants of
+    the compiled types, make ``lists`` and ``fetch`` constants, so that each
+    of the four variants is compiled with only its own code (``run_steps``
+    passes them from ipar[7] and ipar[8]).  lists: neighbour lists (ctr, nbr, nn; shell
+    exits) instead of the cell scans (cc, cand_*; cell crossings).  fetch:
+    each event starts fetching the data of the next event's particle
+    (``_look_ahead``), the partner's row and the cell-list heads around both
+    particles (``_fetch_cells``) into the cache; prefetches only, no effect
+    on results.  Stops early if a neighbour
     list overflows (tally[T_OVERFLOW] > 0).
     """
+    lists = len(lists_t) > 0  # constants of the compiled variant
+    fetch = len(fetch_t) > 0
     n = pv.shape[0]
     ns = mass.shape[0]
     mode = ipar[0]
@@ -848,8 +854,6 @@ def run_steps(pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand
     outq = np.empty(ns)
     ucom = np.empty(3)
     sort_every = ipar[6]
-    lists = ipar[7] != 0
-    fetch = ipar[8] != 0
     scr_j = np.empty(n if lists else 1, dtype=np.int32)  # scratch of _reshell
     scr_d = np.empty(n if lists else 1)
     for ks in range(n_steps):
@@ -1047,6 +1051,22 @@ def run_steps(pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand
                 rebuild(pv, cell, cc, head, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p,
                         cand_cnt, kick_t, hk, hi, hpos, clock, g, ig)
     rng[0], rng[1], rng[2], rng[3] = s0, s1, s2, s3
+
+
+#: the event loop is compiled once per scheme (cell scans or neighbour lists)
+#: and with or without prefetching, each variant with only its own code: one
+#: loop holding both schemes ran up to 25 % slower with neighbour lists
+#: (docs/md.md, Speed)
+def run_steps(*args):
+    """Run ``n_steps`` steps (``_steps``, whose arguments after its first two
+    these are): the variant of the scheme ``ipar[7]`` (neighbour lists or
+    cell scans), prefetching if ``ipar[8]``."""
+    ipar = args[_IPAR]
+    return _steps((0,) if ipar[7] != 0 else (), (0,) if ipar[8] != 0 else (), *args)
+
+
+#: position of ipar in run_steps' arguments
+_IPAR = list(inspect.signature(_steps.py_func).parameters).index("ipar") - 2
 
 
 # ------------------------------------------------------------ diagnostics
