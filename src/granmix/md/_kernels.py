@@ -812,7 +812,7 @@ def _fetch_cells(cc, head, i, ig):
 
 # ------------------------------------------------------------- main loop
 @njit(cache=True, fastmath=FAST, error_model="numpy")
-def _steps(lists_t, fetch_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt,
+def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt,
            kick_t, tlast, cell, cc, head, nxt, prv, hk, hi, hpos, rng, clock, counts, tally, hist,
            vir, mass, alpha, g, ig, fpar, ipar, zx, zr, n_steps, k0, rec_t, rec_T, rec_q, rec_vir,
            rec_T0, rec_flow, rec_dens, rec_c):
@@ -823,20 +823,19 @@ def _steps(lists_t, fetch_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_
     recorded; then the heating's global action (white noise: centre-of-mass
     velocity removed every ipar[3] steps; free cooling: velocities rescaled to
     the target temperature once the mixture temperature fell below a
-    quarter of it) with a full rebuild of the event calendar.  ``lists_t`` and
-    ``fetch_t`` are empty or one-element tuples: their lengths, constants of
-    the compiled types, make ``lists`` and ``fetch`` constants, so that each
-    of the four variants is compiled with only its own code (``run_steps``
-    passes them from ipar[7] and ipar[8]).  lists: neighbour lists (ctr, nbr, nn; shell
-    exits) instead of the cell scans (cc, cand_*; cell crossings).  fetch:
-    each event starts fetching the data of the next event's particle
-    (``_look_ahead``), the partner's row and the cell-list heads around both
-    particles (``_fetch_cells``) into the cache; prefetches only, no effect
-    on results.  Stops early if a neighbour
-    list overflows (tally[T_OVERFLOW] > 0).
+    quarter of it) with a full rebuild of the event calendar.  ``lists_t`` is
+    an empty or a one-element tuple: its length, a constant of the compiled
+    type, makes ``lists`` a constant, so that each of the two variants is
+    compiled with only its own code (``run_steps`` passes it from ipar[7]).
+    lists: neighbour lists (ctr, nbr, nn; shell exits) instead of the cell
+    scans (cc, cand_*; cell crossings).  ipar[8] != 0: each event starts
+    fetching the data of the next event's particle (``_look_ahead``), the
+    partner's row and the cell-list heads around both particles
+    (``_fetch_cells``) into the cache; prefetches only, no effect on results.
+    Stops early if a neighbour list overflows (tally[T_OVERFLOW] > 0).
     """
-    lists = len(lists_t) > 0  # constants of the compiled variant
-    fetch = len(fetch_t) > 0
+    lists = len(lists_t) > 0  # a constant of the compiled variant
+    fetch = ipar[8] != 0
     n = pv.shape[0]
     ns = mass.shape[0]
     mode = ipar[0]
@@ -1053,20 +1052,18 @@ def _steps(lists_t, fetch_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_
     rng[0], rng[1], rng[2], rng[3] = s0, s1, s2, s3
 
 
-#: the event loop is compiled once per scheme (cell scans or neighbour lists)
-#: and with or without prefetching, each variant with only its own code: one
-#: loop holding both schemes ran up to 25 % slower with neighbour lists
-#: (docs/md.md, Speed)
+#: the event loop is compiled once per scheme (cell scans or neighbour lists),
+#: each variant with only its own code: one loop holding both schemes ran up
+#: to 25 % slower with neighbour lists (docs/md.md, Speed)
 def run_steps(*args):
-    """Run ``n_steps`` steps (``_steps``, whose arguments after its first two
+    """Run ``n_steps`` steps (``_steps``, whose arguments after its first
     these are): the variant of the scheme ``ipar[7]`` (neighbour lists or
-    cell scans), prefetching if ``ipar[8]``."""
-    ipar = args[_IPAR]
-    return _steps((0,) if ipar[7] != 0 else (), (0,) if ipar[8] != 0 else (), *args)
+    cell scans)."""
+    return _steps((0,) if args[_IPAR][7] != 0 else (), *args)
 
 
 #: position of ipar in run_steps' arguments
-_IPAR = list(inspect.signature(_steps.py_func).parameters).index("ipar") - 2
+_IPAR = list(inspect.signature(_steps.py_func).parameters).index("ipar") - 1
 
 
 # ------------------------------------------------------------ diagnostics
