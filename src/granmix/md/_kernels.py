@@ -1053,12 +1053,12 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
 
 
 #: the event loop is compiled once per scheme (cell scans or neighbour lists),
-#: each variant with only its own code: one loop holding both schemes ran up
-#: to 25 % slower with neighbour lists (docs/md.md, Speed)
+#: each variant with only its own code: one loop holding both schemes ran
+#: 10-17 % slower with neighbour lists, 2-6 % with cell scans (docs/md.md, Speed)
 def run_steps(*args):
-    """Run ``n_steps`` steps (``_steps``, whose arguments after its first
-    these are): the variant of the scheme ``ipar[7]`` (neighbour lists or
-    cell scans)."""
+    """Run ``n_steps`` steps: ``_steps`` with the same arguments (all but its
+    first), compiled for the scheme ``ipar[7]`` (neighbour lists or cell
+    scans)."""
     return _steps((0,) if args[_IPAR][7] != 0 else (), *args)
 
 
