@@ -5,13 +5,15 @@ Loads a previous ``_kernels.py`` (OLD, a file of another checkout, e.g. made by
 melts one state with the installed engine, gives each kernel its own copy of
 it and alternates them step by step (order swapped every round), so that a
 change of the machine's load hits both alike.  Meant for changes that keep
-the trajectory (the two copies must end bitwise equal: checked) and the
-``run_steps`` arguments.  Prints the ratio of the CPU times summed over the
-rounds (new speed over old), the median and range of the per-round ratios and
-the two rates:
+the ``run_steps`` arguments and the trajectory (the two copies must end
+bitwise equal: checked), or, with ``--new-trajectory``, for a change that
+keeps the dynamics but not the order of its floating-point operations (the
+copies then drift apart like two runs of one state, and are not compared).
+Prints the ratio of the CPU times summed over the rounds (new speed over old),
+the median and range of the per-round ratios and the two rates:
 
     python benchmarks/md_ab.py /tmp/md-old/src/granmix/md/_kernels.py 10976 0.1 \\
-        [--coll 2] [--melt 30] [--rounds 30] [--ratio 1]
+        [--coll 2] [--melt 30] [--rounds 30] [--ratio 1] [--new-trajectory]
 """
 
 from __future__ import annotations
@@ -45,6 +47,8 @@ def main(argv=None):
     ap.add_argument("--melt", type=float, default=30.0, help="collisions per particle first")
     ap.add_argument("--rounds", type=int, default=30)
     ap.add_argument("--ratio", type=float, default=1.0, help="diameter ratio (binary)")
+    ap.add_argument("--new-trajectory", action="store_true",
+                    help="the change alters the trajectory: do not compare the end states")
     a = ap.parse_args(argv)
     spec = importlib.util.spec_from_file_location("md_ab_old_kernels", a.old)
     old = importlib.util.module_from_spec(spec)
@@ -82,11 +86,13 @@ def main(argv=None):
         for name in t:
             cpu[name] += t[name]
         ratios.append(t["old"] / t["new"])
-    assert np.array_equal(state["old"][0], state["new"][0]), "the trajectories differ"
+    same = np.array_equal(state["old"][0], state["new"][0])
+    assert same or a.new_trajectory, "the trajectories differ"
     coll = a.coll * a.particles / 2 * a.rounds
     print(f"N = {a.particles}, packing {a.packing}: speed new/old {cpu['old'] / cpu['new']:.3f} "
           f"(rounds: median {np.median(ratios):.3f}, {min(ratios):.2f} to {max(ratios):.2f}); "
-          f"old {coll / cpu['old'] / 1e6:.3f}, new {coll / cpu['new'] / 1e6:.3f} M coll/s CPU")
+          f"old {coll / cpu['old'] / 1e6:.3f}, new {coll / cpu['new'] / 1e6:.3f} M coll/s CPU; "
+          f"trajectories {'bitwise equal' if same else 'apart'}")
 
 
 if __name__ == "__main__":

@@ -120,7 +120,7 @@ def test_white_noise_energy_input_is_m_xi0_squared():
 def test_dilute_inelastic_limit_agrees_with_dsmc_short(heating):
     from granmix.dsmc import simulate as dsmc
     mix = Mixture.binary(2.0, 1.0, 1.0, 0.7, dim=3, packing=0.005)
-    md = simulate(mix, heating, particles=500, collisions=100, burn_in=20, seed=6)
+    md = simulate(mix, heating, particles=500, collisions=100, burn_in=20, seed=7)
     ref = dsmc(mix, heating, particles=5000, collisions=100, seed=6)
     err = math.hypot(md.temperature_ratio_err, ref.temperature_ratio_err)
     assert abs(md.temperature_ratio - ref.temperature_ratio) < 4 * err

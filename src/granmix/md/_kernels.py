@@ -21,7 +21,8 @@ With cell scans a collision is searched in the 3^d cells around the
 particle, with neighbour lists in its list.  With cell scans each particle
 also keeps its best collision candidate (time, partner, partner counter):
 after a cell crossing only the new layer of neighbour
-cells is scanned (9 cells in 3D, 3 in 2D) while the candidate stays valid.
+cells is scanned (9 cells in 3D, 3 in 2D) while the candidate stays valid or
+while there is none.
 Finite precision (Bannerman et al. 2014): an approaching pair found
 overlapping collides at once; a popped collision whose pair is receding is
 skipped and both particles are rescheduled.
@@ -973,9 +974,15 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
                 cc[iu, axis] = c3
                 _move_cell(cell, head, nxt, prv, i, (cc[iu, 0] * ig[1] + cc[iu, 1]) * ig[2]
                            + cc[iu, 2])
+                # only the new layer is scanned while i's candidate is valid or i has
+                # none: every other pair of the old cells is then one that does not
+                # collide, one later than the candidate, or one the other particle
+                # found when its velocity last changed or it came near (its own
+                # candidate, or behind an earlier one).  A stale candidate may hide
+                # the second best: then all 3^d cells (docs/md.md, Algorithm).
                 pc = cand_p[iu]
-                if pc >= 0 and cnt[np.uint64(pc)] == cand_cnt[iu] and cand_t[iu] >= t:
-                    dtc = cand_t[iu] - t
+                if pc < 0 or (cnt[np.uint64(pc)] == cand_cnt[iu] and cand_t[iu] >= t):
+                    dtc = cand_t[iu] - t if pc >= 0 else INF
                     dtc, pc2 = _layer_scan(pv, cc, head, nxt, i, t, g, ig, axis, up, dtc, pc)
                     pc = pc2
                 else:
