@@ -875,67 +875,67 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
                 if not lists:
                     _fetch_cells(cc, head, i, ig)
             p = ev_p[iu]
+            # the particles to schedule afresh after this event (-1: none), at one
+            # call site of _rescan, so that numba inlines its code once: with four
+            # sites a cold compile took 100 s (cells) and 85 s (lists), with one
+            # 41 s and 27 s, at the same speed (docs/md.md, Speed)
+            r0 = i
+            r1 = -1
             if p >= 0:
                 if fetch:
                     _prefetch(pv, np.uint64(p), 0)
                     _prefetch(pv, np.uint64(p), 7)
                     if not lists:  # cc has no rows with neighbour lists
                         _prefetch(cc, np.uint64(p), 0)
-                if cnt[np.uint64(p)] != ev_cnt[iu]:
-                    tally[T_INVALID] += 1
-                    _advance(pv, i, t)
-                    _rescan(lists, i, t, pv, ctr, nbr, nn, cc, head, nxt, cnt, ev_p, ev_cnt,
-                            cand_t, cand_p, cand_cnt, kick_t, hk, hi, hpos, g, ig)
-                    continue
-                j = p
-                ju = np.uint64(j)
-                if fetch and not lists:
-                    _fetch_cells(cc, head, j, ig)
                 _advance(pv, i, t)
-                _advance(pv, j, t)
-                dx = _wrap(pv[ju, 0] - pv[iu, 0], L0)
-                dy = _wrap(pv[ju, 1] - pv[iu, 1], L1)
-                dz = _wrap(pv[ju, 2] - pv[iu, 2], L2)
-                inv = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
-                nx = dx * inv
-                ny = dy * inv
-                nz = dz * inv
-                b = ((pv[ju, 3] - pv[iu, 3]) * nx + (pv[ju, 4] - pv[iu, 4]) * ny
-                     + (pv[ju, 5] - pv[iu, 5]) * nz)
-                if b < 0.0:
-                    si = species[iu]
-                    sj = species[ju]
-                    a = alpha[si, sj]
-                    if a < 1.0 and (t - tlast[iu] < tc or t - tlast[ju] < tc):
-                        a = 1.0
-                        tally[T_TC] += 1
-                    tlast[iu] = t
-                    tlast[ju] = t
-                    mi = mass[si]
-                    mj = mass[sj]
-                    f = (1.0 + a) * b / (mi + mj)
-                    fi = mj * f
-                    fj = mi * f
-                    pv[iu, 3] += fi * nx
-                    pv[iu, 4] += fi * ny
-                    pv[iu, 5] += fi * nz
-                    pv[ju, 3] -= fj * nx
-                    pv[ju, 4] -= fj * ny
-                    pv[ju, 5] -= fj * nz
-                    vir[0] -= (pv[iu, 7] + pv[ju, 7]) * mi * fi
-                    cnt[iu] += 1
-                    cnt[ju] += 1
-                    if si <= sj:
-                        counts[si, sj] += 1
-                    else:
-                        counts[sj, si] += 1
-                    tally[T_COLL] += 1
+                if cnt[np.uint64(p)] != ev_cnt[iu]:
+                    tally[T_INVALID] += 1  # stale: i is rescheduled
                 else:
-                    tally[T_RECEDE] += 1
-                _rescan(lists, i, t, pv, ctr, nbr, nn, cc, head, nxt, cnt, ev_p, ev_cnt,
-                        cand_t, cand_p, cand_cnt, kick_t, hk, hi, hpos, g, ig)
-                _rescan(lists, j, t, pv, ctr, nbr, nn, cc, head, nxt, cnt, ev_p, ev_cnt,
-                        cand_t, cand_p, cand_cnt, kick_t, hk, hi, hpos, g, ig)
+                    j = p
+                    ju = np.uint64(j)
+                    if fetch and not lists:
+                        _fetch_cells(cc, head, j, ig)
+                    _advance(pv, j, t)
+                    dx = _wrap(pv[ju, 0] - pv[iu, 0], L0)
+                    dy = _wrap(pv[ju, 1] - pv[iu, 1], L1)
+                    dz = _wrap(pv[ju, 2] - pv[iu, 2], L2)
+                    inv = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
+                    nx = dx * inv
+                    ny = dy * inv
+                    nz = dz * inv
+                    b = ((pv[ju, 3] - pv[iu, 3]) * nx + (pv[ju, 4] - pv[iu, 4]) * ny
+                         + (pv[ju, 5] - pv[iu, 5]) * nz)
+                    if b < 0.0:
+                        si = species[iu]
+                        sj = species[ju]
+                        a = alpha[si, sj]
+                        if a < 1.0 and (t - tlast[iu] < tc or t - tlast[ju] < tc):
+                            a = 1.0
+                            tally[T_TC] += 1
+                        tlast[iu] = t
+                        tlast[ju] = t
+                        mi = mass[si]
+                        mj = mass[sj]
+                        f = (1.0 + a) * b / (mi + mj)
+                        fi = mj * f
+                        fj = mi * f
+                        pv[iu, 3] += fi * nx
+                        pv[iu, 4] += fi * ny
+                        pv[iu, 5] += fi * nz
+                        pv[ju, 3] -= fj * nx
+                        pv[ju, 4] -= fj * ny
+                        pv[ju, 5] -= fj * nz
+                        vir[0] -= (pv[iu, 7] + pv[ju, 7]) * mi * fi
+                        cnt[iu] += 1
+                        cnt[ju] += 1
+                        if si <= sj:
+                            counts[si, sj] += 1
+                        else:
+                            counts[sj, si] += 1
+                        tally[T_COLL] += 1
+                    else:
+                        tally[T_RECEDE] += 1
+                    r1 = j
             elif p == KICK:
                 tally[T_KICKS] += 1
                 _advance(pv, i, t)
@@ -945,33 +945,30 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
                 r, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
                 kick_t[i] = t - math.log(1.0 - _unit(r)) / rate
                 cnt[i] += 1
-                _rescan(lists, i, t, pv, ctr, nbr, nn, cc, head, nxt, cnt, ev_p, ev_cnt,
-                        cand_t, cand_p, cand_cnt, kick_t, hk, hi, hpos, g, ig)
             elif p == SHELL:
                 # shell exit: new shell, new neighbours
                 tally[T_CROSS] += 1
                 _advance(pv, i, t)
                 _reshell(i, pv, ctr, nbr, nn, cell, head, nxt, prv, g, ig, scr_j, scr_d, tally)
-                _schedule(i, t, pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, hk, hi, hpos, g)
             else:
                 # cell crossing
                 tally[T_CROSS] += 1
                 _advance(pv, i, t)
                 code = CROSS - p
-                axis = code // 2
+                ax = code // 2
                 up = (code % 2) == 1
-                c3 = cc[iu, axis]
+                c3 = cc[iu, ax]
                 if up:
                     c3 += 1
-                    if c3 >= ig[axis]:
+                    if c3 >= ig[ax]:
                         c3 = 0
-                        pv[iu, axis] -= g[axis]
+                        pv[iu, ax] -= g[ax]
                 else:
                     c3 -= 1
                     if c3 < 0:
-                        c3 = ig[axis] - 1
-                        pv[iu, axis] += g[axis]
-                cc[iu, axis] = c3
+                        c3 = ig[ax] - 1
+                        pv[iu, ax] += g[ax]
+                cc[iu, ax] = c3
                 _move_cell(cell, head, nxt, prv, i, (cc[iu, 0] * ig[1] + cc[iu, 1]) * ig[2]
                            + cc[iu, 2])
                 # only the new layer is scanned while i's candidate is valid or i has
@@ -983,14 +980,17 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
                 pc = cand_p[iu]
                 if pc < 0 or (cnt[np.uint64(pc)] == cand_cnt[iu] and cand_t[iu] >= t):
                     dtc = cand_t[iu] - t if pc >= 0 else INF
-                    dtc, pc2 = _layer_scan(pv, cc, head, nxt, i, t, g, ig, axis, up, dtc, pc)
-                    pc = pc2
-                else:
-                    dtc, pc = _full_scan(pv, cc, head, nxt, i, t, g, ig)
-                if pc >= 0:
-                    cand_cnt[iu] = cnt[np.uint64(pc)]
-                _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t,
-                        hk, hi, hpos, dtc, pc)
+                    dtc, pc = _layer_scan(pv, cc, head, nxt, i, t, g, ig, ax, up, dtc, pc)
+                    if pc >= 0:
+                        cand_cnt[iu] = cnt[np.uint64(pc)]
+                    _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t,
+                            hk, hi, hpos, dtc, pc)
+                    r0 = -1
+            while r0 >= 0:
+                _rescan(lists, r0, t, pv, ctr, nbr, nn, cc, head, nxt, cnt, ev_p, ev_cnt,
+                        cand_t, cand_p, cand_cnt, kick_t, hk, hi, hpos, g, ig)
+                r0 = r1
+                r1 = -1
             clock[0] = t
             if sort_every > 0 and tally[T_COLL] >= (tally[T_SORT] + 1) * sort_every:
                 tally[T_SORT] += 1
