@@ -190,15 +190,20 @@ def test_event_counters_wrap_around_int32_safely():
     assert int(rep.tally[K.T_COLL]) == round(rep.n_steps * 0.5 * 400)
 
 
-@pytest.mark.parametrize("heating,alpha", [(None, 1.0), (WhiteNoise(), 0.8)])
-def test_neighbour_lists_and_cell_scans_follow_the_same_trajectory(monkeypatch, heating, alpha):
+@pytest.mark.parametrize("phi,heating,alpha", [(0.3, None, 1.0), (0.3, WhiteNoise(), 0.8),
+                                               (0.1, None, 1.0), (0.1, WhiteNoise(), 0.8)])
+def test_neighbour_lists_and_cell_scans_follow_the_same_trajectory(monkeypatch, phi, heating,
+                                                                   alpha):
     """The two schemes (neighbour lists from LIST_PACKING up, cell scans below)
     predict the same collisions: from the same start, after 1.5 collisions per
     particle, the same clock and the same particle velocities (as a sorted set:
-    the spatial sorts renumber them differently) up to rounding."""
+    the spatial sorts renumber them differently) up to rounding.  At packing
+    0.1 most cell crossings find the particle without a collision candidate
+    and scan only the new layer of cells (docs/md.md, Algorithm): a collision
+    that this missed would part the trajectories."""
     from granmix.md import _engine as E
 
-    mix = Mixture.create([1.0, 0.5], [1.0, 0.7], [1.0, 1.0], alpha, dim=3, packing=0.3)
+    mix = Mixture.create([1.0, 0.5], [1.0, 0.7], [1.0, 1.0], alpha, dim=3, packing=phi)
     out = []
     start = None
     for threshold in (1.0, 0.0):
