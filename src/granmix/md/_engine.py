@@ -63,6 +63,10 @@ SHELL_NEIGHBOURS = 8.0
 #: two particles of a collision (docs/md.md, Speed: paired A/B 1.10-1.21 at
 #: 1.08e5 and 1e6 particles, 0.88-0.96 at 10,976, where the state is cached)
 FETCH_PARTICLES = 50_000
+#: and from this packing fraction on (cell scans) also the rows of the first
+#: particle in each of the 3^d cells around the event's particle (paired A/B
+#: at 108,000 particles: 1.11 and 1.18 at packing 0.3, 0.97 and 0.98 at 0.1)
+FETCH_ROWS_PACKING = 0.2
 #: margin of the neighbour criterion, in largest diameters (rounding)
 SHELL_EPS = 1e-9
 #: collisions per particle between two spatial sorts (particles renumbered in
@@ -364,7 +368,7 @@ class Replica:
         recenter = max(1, int(round(cfg.recenter / cfg.step)))
         m = int(max(2, min(8, math.floor((n / 20.0) ** (1.0 / d)))))
         sort_every = max(1, int(round(SORT_EVERY * n / 2)))
-        fetch = int(n >= FETCH_PARTICLES)
+        fetch = (2 if phi >= FETCH_ROWS_PACKING else 1) if n >= FETCH_PARTICLES else 0
         self.ipar = np.array([self.mode, d, self.n_burn, recenter, 1, m, sort_every,
                               int(self.lists), fetch], dtype=np.int64)
         # the homogeneity indices are averaged over the steps from here on

@@ -76,7 +76,8 @@ N_TALLY = 11
 #       4 tc, 5 hist width, 6 volume
 # ipar: 0 mode, 1 dim, 2 n_burn, 3 recenter every, 4 hist on, 5 coarse m,
 #       6 collisions between two spatial sorts (0: never), 7 neighbour lists (0: cells),
-#       8 prefetching (0: none; see run_steps)
+#       8 prefetching (0: none, 1: see _steps, 2: also the rows of the cells' first
+#       particles)
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
@@ -811,6 +812,24 @@ def _fetch_cells(cc, head, i, ig):
             _prefetch1(head, np.uint64((x2 * ig[1] + y2) * ig[2] + z2))
 
 
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
+def _fetch_rows(pv, cc, head, i, ig):
+    """Start fetching the row of the first particle in each of the 3^d cells
+    around i (prefetches; the heads should be in the cache already)."""
+    u = np.uint64(i)
+    cx, cy, cz = cc[u, 0], cc[u, 1], cc[u, 2]
+    for ox in range(-1, 2):
+        x2 = _wrapc(cx + ox, ig[0])
+        for oy in range(-1, 2):
+            y2 = _wrapc(cy + oy, ig[1])
+            base = (x2 * ig[1] + y2) * ig[2]
+            for oz in range(ig[3], ig[4] + 1):
+                h = head[np.uint64(base + _wrapc(cz + oz, ig[2]))]
+                if h >= 0:
+                    _prefetch(pv, np.uint64(h), 0)
+                    _prefetch(pv, np.uint64(h), 7)
+
+
 # ------------------------------------------------------------- main loop
 @njit(cache=True, fastmath=FAST, error_model="numpy")
 def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt,
@@ -832,11 +851,15 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
     scans (cc, cand_*; cell crossings).  ipar[8] != 0: each event starts
     fetching the data of the next event's particle (``_look_ahead``), the
     partner's row and the cell-list heads around both particles
-    (``_fetch_cells``) into the cache; prefetches only, no effect on results.
+    (``_fetch_cells``) into the cache, and at its end the cell-list heads
+    around the next event's particle; ipar[8] == 2 (cell scans at higher
+    packing): also the rows of the first particle in each of those cells
+    (``_fetch_rows``); prefetches only, no effect on results.
     Stops early if a neighbour list overflows (tally[T_OVERFLOW] > 0).
     """
     lists = len(lists_t) > 0  # a constant of the compiled variant
     fetch = ipar[8] != 0
+    rows = ipar[8] > 1
     n = pv.shape[0]
     ns = mass.shape[0]
     mode = ipar[0]
@@ -874,6 +897,8 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
                             kick_t, hk, hi, hpos)
                 if not lists:
                     _fetch_cells(cc, head, i, ig)
+                    if rows:
+                        _fetch_rows(pv, cc, head, i, ig)
             p = ev_p[iu]
             # the particles to schedule afresh after this event (-1: none), at one
             # call site of _rescan, so that numba inlines its code once: with four
@@ -992,6 +1017,13 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
                 r0 = r1
                 r1 = -1
             clock[0] = t
+            if fetch and not lists:
+                # the next event's particle is the root now: its cell heads
+                nx = hi[0]
+                _fetch_cells(cc, head, nx, ig)
+                q = ev_p[np.uint64(nx)]
+                if q >= 0:
+                    _prefetch(cc, np.uint64(q), 0)
             if sort_every > 0 and tally[T_COLL] >= (tally[T_SORT] + 1) * sort_every:
                 tally[T_SORT] += 1
                 if lists:
