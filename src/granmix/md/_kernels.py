@@ -851,8 +851,9 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
     scans (cc, cand_*; cell crossings).  ipar[8] != 0: each event starts
     fetching the data of the next event's particle (``_look_ahead``), the
     partner's row and the cell-list heads around both particles
-    (``_fetch_cells``) into the cache, and at its end the cell-list heads
-    around the next event's particle; ipar[8] == 2 (cell scans at higher
+    (``_fetch_cells``) or the rows of its neighbours into the cache, and at
+    its end the cell-list heads around the next event's particle or the
+    neighbour list of its partner; ipar[8] == 2 (cell scans at higher
     packing): also the rows of the first particle in each of those cells
     (``_fetch_rows``); prefetches only, no effect on results.
     Stops early if a neighbour list overflows (tally[T_OVERFLOW] > 0).
@@ -899,6 +900,9 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
                     _fetch_cells(cc, head, i, ig)
                     if rows:
                         _fetch_rows(pv, cc, head, i, ig)
+                else:  # the rows of i's neighbours (its list is in the cache)
+                    for q in range(nn[iu]):
+                        _prefetch(pv, np.uint64(nbr[iu, q]), 0)
             p = ev_p[iu]
             # the particles to schedule afresh after this event (-1: none), at one
             # call site of _rescan, so that numba inlines its code once: with four
@@ -1024,6 +1028,13 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
                 q = ev_p[np.uint64(nx)]
                 if q >= 0:
                     _prefetch(cc, np.uint64(q), 0)
+            elif fetch:
+                # the next event's partner's neighbour list
+                nx = hi[0]
+                q = ev_p[np.uint64(nx)]
+                if q >= 0:
+                    _prefetch(nbr, np.uint64(q), 0)
+                    _prefetch(nbr, np.uint64(q), nbr.shape[1] - 1)
             if sort_every > 0 and tally[T_COLL] >= (tally[T_SORT] + 1) * sort_every:
                 tally[T_SORT] += 1
                 if lists:
