@@ -1023,15 +1023,15 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
             clock[0] = t
             if fetch and not lists:
                 # the next event's particle is the root now: its cell heads
-                nx = hi[0]
-                _fetch_cells(cc, head, nx, ig)
-                q = ev_p[np.uint64(nx)]
+                k_next = hi[0]
+                _fetch_cells(cc, head, k_next, ig)
+                q = ev_p[np.uint64(k_next)]
                 if q >= 0:
                     _prefetch(cc, np.uint64(q), 0)
             elif fetch:
                 # the next event's partner's neighbour list
-                nx = hi[0]
-                q = ev_p[np.uint64(nx)]
+                k_next = hi[0]
+                q = ev_p[np.uint64(k_next)]
                 if q >= 0:
                     _prefetch(nbr, np.uint64(q), 0)
                     _prefetch(nbr, np.uint64(q), nbr.shape[1] - 1)
