@@ -53,6 +53,38 @@ def test_lattice_start_reaches_high_packing_without_overlap(dim, phi, mass, diam
     assert vol / rep.volume == pytest.approx(phi, rel=1e-12)
 
 
+@pytest.mark.parametrize("dim,phi,mass,diameter", [
+    (3, 0.45, [1.0, 0.216], [1.0, 0.6]), (3, 0.05, [1.0], [1.0]), (2, 0.6, [1.0, 4.0], [1.0, 2.0])])
+def test_pair_sampling_against_all_pairs(dim, phi, mass, diameter):
+    """The g(r) histogram and the smallest gap of the cell-ordered pair sweep
+    (``_near_pairs``) against every pair by brute force, with the periodic
+    images, on a melted state: the same counts bin by bin, the same gap."""
+    mix = Mixture.create(mass, diameter, [1.0] * len(mass), 1.0, dim=dim, packing=phi)
+    rep = _replica(mix, particles=400, collisions=3.0, step=1.0)
+    rep.advance(3)
+    width, nbins, ns = 0.1, 20, len(mass)
+    hist = np.zeros((ns, ns, nbins))
+    rc = float(rep.diameter.max()) * (1 + width)
+    gap = K._near_pairs(rep.pv, rep.species, rep.clock[0], rep.g, rc, ns, width, nbins, hist)
+    t = rep.clock[0]
+    pos = rep.pv[:, :3] + rep.pv[:, 3:6] * (t - rep.pv[:, 6:7])
+    box = rep.g[:3]
+    d = pos[:, None, :] - pos[None, :, :]
+    d -= box * np.round(d / box)
+    r = np.sqrt(np.sum(d * d, axis=2))
+    sig = rep.pv[:, 7][:, None] + rep.pv[:, 7][None, :]
+    iu, ju = np.triu_indices(len(pos), 1)
+    x = r[iu, ju] / sig[iu, ju] - 1.0
+    want = np.zeros_like(hist)
+    a = np.minimum(rep.species[iu], rep.species[ju])
+    b = np.maximum(rep.species[iu], rep.species[ju])
+    inside = (x >= 0) & (x < width)
+    np.add.at(want, (a[inside], b[inside], (x[inside] / width * nbins).astype(int)), 1.0)
+    assert hist.sum() > 20
+    np.testing.assert_array_equal(hist, want)
+    assert gap == pytest.approx(x.min(), abs=1e-12)
+
+
 @pytest.mark.parametrize("dim,phi", [(3, 0.45), (2, 0.6)])
 def test_elastic_energy_and_momentum_are_conserved(dim, phi):
     mix = Mixture.create([1.0, 3.0], [1.0, 0.8], [1.0, 1.0], 1.0, dim=dim, packing=phi)

@@ -1131,7 +1131,7 @@ def _positions(pv, t, g):
 @njit(cache=True, fastmath=FAST, error_model="numpy")
 def _grid(pos, g, rc):
     """Cells of width >= rc (one cell along an axis shorter than 3 rc):
-    returns (nc, order, start) of a counting sort of the particles by cell."""
+    returns (nc, order, start, cid) of a counting sort of the particles by cell."""
     n = pos.shape[0]
     nc = np.empty(3, dtype=np.int64)
     for k in range(3):
@@ -1167,34 +1167,51 @@ def _near_pairs(pv, species, t, g, rc, ns, width, nbins, hist):
     pos = _positions(pv, t, g)
     nc, order, start, cid = _grid(pos, g, rc)
     n = pos.shape[0]
+    # the particles' positions, radii and species in cell order (contiguous
+    # loads); each pair once, as (q0, q) with q > q0 in that order; the square
+    # root only for a pair that can count: r < sigma (1 + max(best, width))
+    sp = np.empty((n, 4))
+    ss = np.empty(n, dtype=np.int64)
+    for q in range(n):
+        i = order[q]
+        sp[q, 0], sp[q, 1], sp[q, 2], sp[q, 3] = pos[i, 0], pos[i, 1], pos[i, 2], pv[i, 7]
+        ss[q] = species[i]
     best = INF
-    for i in range(n):
-        c = cid[i]
+    nb = np.empty(27, dtype=np.int64)  # the neighbour cells of a cell
+    for c in range(nc[0] * nc[1] * nc[2]):
+        if start[c + 1] == start[c]:
+            continue
         cz = c % nc[2]
         cy = (c // nc[2]) % nc[1]
         cx = c // (nc[2] * nc[1])
+        m = 0
         for ox in range(-1 if nc[0] > 1 else 0, 2 if nc[0] > 1 else 1):
             x2 = (cx + ox) % nc[0]
             for oy in range(-1 if nc[1] > 1 else 0, 2 if nc[1] > 1 else 1):
                 y2 = (cy + oy) % nc[1]
                 for oz in range(-1 if nc[2] > 1 else 0, 2 if nc[2] > 1 else 1):
-                    z2 = (cz + oz) % nc[2]
-                    c2 = (x2 * nc[1] + y2) * nc[2] + z2
-                    for q in range(start[c2], start[c2 + 1]):
-                        j = order[q]
-                        if j <= i:
-                            continue
-                        dx = _wrap(pos[j, 0] - pos[i, 0], g[0])
-                        dy = _wrap(pos[j, 1] - pos[i, 1], g[1])
-                        dz = _wrap(pos[j, 2] - pos[i, 2], g[2])
-                        s = pv[i, 7] + pv[j, 7]
-                        x = math.sqrt(dx * dx + dy * dy + dz * dz) / s - 1.0
-                        if x < best:
-                            best = x
-                        if nbins > 0 and 0.0 <= x < width:
-                            a = species[i]
-                            b = species[j]
-                            if a > b:
-                                a, b = b, a
-                            hist[a, b, int(x / width * nbins)] += 1.0
+                    nb[m] = (x2 * nc[1] + y2) * nc[2] + (cz + oz) % nc[2]
+                    m += 1
+        for q0 in range(start[c], start[c + 1]):
+            x0, y0, z0, r0 = sp[q0, 0], sp[q0, 1], sp[q0, 2], sp[q0, 3]
+            for k in range(m):
+                c2 = nb[k]
+                for q in range(max(start[c2], q0 + 1), start[c2 + 1]):
+                    dx = _wrap(sp[q, 0] - x0, g[0])
+                    dy = _wrap(sp[q, 1] - y0, g[1])
+                    dz = _wrap(sp[q, 2] - z0, g[2])
+                    s = r0 + sp[q, 3]
+                    d2 = dx * dx + dy * dy + dz * dz
+                    lim = s * (1.0 + max(best, width)) * (1.0 + 1e-9)
+                    if d2 >= lim * lim:
+                        continue
+                    x = math.sqrt(d2) / s - 1.0
+                    if x < best:
+                        best = x
+                    if nbins > 0 and 0.0 <= x < width:
+                        a = ss[q0]
+                        b = ss[q]
+                        if a > b:
+                            a, b = b, a
+                        hist[a, b, int(x / width * nbins)] += 1.0
     return best
