@@ -9,8 +9,11 @@ alpha = 0.9), printed as a ratio to its elastic run; the cost per
 collision from 1e4 to 1e6 particles (packing 0.3); the bytes of state per
 particle.  Each run starts from the lattice, melts for 30 collisions per
 particle (not timed; 5 for the cost-per-collision points), then times a
-fixed number of collisions in one kernel call (CPU time of this process, so that other load on the machine counts
-less; wall time printed beside it).
+fixed number of collisions as a run does them: in steps of the default
+length (``DEFAULT_STEP``, 1 collision per particle: records at every step's
+end, g(r) and the overlap check every ``GR_EVERY`` = 5), CPU time of this
+process, so that other load on the machine counts less; wall time printed
+beside it.
 
 A peer code is measured in the same run when GRANMIX_PEER_EDMD holds a
 command line with the placeholders {particles}, {packing}, {ratio}
@@ -37,7 +40,7 @@ import time
 import numpy as np
 
 from granmix import Mixture, WhiteNoise
-from granmix.md import default_kicks
+from granmix.md import DEFAULT_STEP, default_kicks
 from granmix.md._engine import Config, Replica
 
 #: collisions per particle before timing: the fcc start at packing 0.45 is
@@ -49,17 +52,20 @@ MELT_SCALING = 5.0
 
 def build(particles, packing, ratio=1.0, alpha=1.0, heating=None, seed=1, collisions=10.0,
           melt=MELT, steps=1):
-    """A melted replica with ``steps`` timed steps of ``collisions`` per particle."""
+    """A melted replica for ``steps`` timings of ``collisions`` per particle
+    each, run in steps of ``DEFAULT_STEP`` (or of ``collisions`` if fewer)."""
     if ratio == 1.0:
         mix = Mixture.create([1.0], [1.0], [1.0], alpha, dim=3, packing=packing)
     else:
         mix = Mixture.create([1.0, ratio ** 3], [1.0, ratio], [1.0, 1.0], alpha, dim=3,
                              packing=packing)
+    step = min(DEFAULT_STEP, collisions)
     cfg = Config(mixture=mix, heating=heating, particles=particles,
-                 collisions=collisions * steps, burn_in=melt, step=collisions,
+                 collisions=collisions * steps, burn_in=melt, step=step,
                  samples=collisions * steps, seed=seed, replica=0, kicks=default_kicks(mix))
     rep = Replica(cfg)
     rep.advance(rep.n_burn)  # melt the lattice
+    rep.bench_steps = int(round(collisions / step))  # steps per timing
     return rep
 
 
@@ -79,7 +85,7 @@ def timed(rep, repeat=1, between=None):
 def _timed_step(rep):
     c0, e0 = int(rep.tally[0]), int(rep.tally[1])
     w0, p0 = time.perf_counter(), time.process_time()
-    rep.advance(1)
+    rep.advance(rep.bench_steps)
     wall, cpu = time.perf_counter() - w0, time.process_time() - p0
     dc, de = int(rep.tally[0]) - c0, int(rep.tally[1]) - e0
     return dc / cpu, dc / wall, de / dc
