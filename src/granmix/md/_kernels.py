@@ -219,6 +219,16 @@ def _full_scan(pv, cc, head, nxt, i, t, g, ig):
     cx, cy, cz = cc[u, 0], cc[u, 1], cc[u, 2]
     best = INF
     bp = -1
+    if 0 < cx < n0 - 1 and 0 < cy < n1 - 1 and (ig[3] == 0 or 0 < cz < n2 - 1):
+        # away from the box faces (most cells): the neighbours at fixed offsets,
+        # no wrap (a third of the instructions of the cell walk at packing 0.1)
+        c0 = (cx * n1 + cy) * n2 + cz
+        for ox in range(-1, 2):
+            for oy in range(-1, 2):
+                base = c0 + ox * (n1 * n2) + oy * n2
+                for oz in range(ig[3], ig[4] + 1):
+                    best, bp = _scan_cell(pv, head, nxt, i, base + oz, t, L0, L1, L2, best, bp)
+        return best, bp
     for ox in range(-1, 2):
         x2 = cx + ox
         if x2 < 0:
@@ -261,6 +271,16 @@ def _layer_scan(pv, cc, head, nxt, i, t, g, ig, axis, up, best, bp):
     x0, x1 = (s, s) if axis == 0 else (-1, 1)
     y0, y1 = (s, s) if axis == 1 else (-1, 1)
     z0, z1 = (s, s) if axis == 2 else (ig[3], ig[4])
+    n0, n1, n2 = ig[0], ig[1], ig[2]
+    if 0 < cx < n0 - 1 and 0 < cy < n1 - 1 and (ig[3] == 0 or 0 < cz < n2 - 1):
+        # away from the box faces: fixed offsets, no wrap (as in _full_scan)
+        c0 = (cx * n1 + cy) * n2 + cz
+        for ox in range(x0, x1 + 1):
+            for oy in range(y0, y1 + 1):
+                base = c0 + ox * (n1 * n2) + oy * n2
+                for oz in range(z0, z1 + 1):
+                    best, bp = _scan_cell(pv, head, nxt, i, base + oz, t, L0, L1, L2, best, bp)
+        return best, bp
     for ox in range(x0, x1 + 1):
         x2 = _wrapc(cx + ox, ig[0])
         for oy in range(y0, y1 + 1):
