@@ -211,6 +211,14 @@ def _scan_cell(pv, head, nxt, i, c2, t, L0, L1, L2, best, bp):
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
+def _off_faces(cx, cy, cz, ig):
+    """Whether cell (cx, cy, cz) has all its 3^d neighbours without a periodic
+    wrap of their coordinates (one cell along z in 2D: no z neighbours)."""
+    return (0 < cx < ig[0] - 1 and 0 < cy < ig[1] - 1
+            and (ig[3] == 0 or 0 < cz < ig[2] - 1))
+
+
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _full_scan(pv, cc, head, nxt, i, t, g, ig):
     """Best (dt, partner) over the 3^d neighbour cells of i (i at time t)."""
     L0, L1, L2 = g[0], g[1], g[2]
@@ -219,7 +227,7 @@ def _full_scan(pv, cc, head, nxt, i, t, g, ig):
     cx, cy, cz = cc[u, 0], cc[u, 1], cc[u, 2]
     best = INF
     bp = -1
-    if 0 < cx < n0 - 1 and 0 < cy < n1 - 1 and (ig[3] == 0 or 0 < cz < n2 - 1):
+    if _off_faces(cx, cy, cz, ig):
         # away from the box faces (most cells): the neighbours at fixed offsets,
         # no wrap (a third of the instructions of the cell walk at packing 0.1)
         c0 = (cx * n1 + cy) * n2 + cz
@@ -271,8 +279,8 @@ def _layer_scan(pv, cc, head, nxt, i, t, g, ig, axis, up, best, bp):
     x0, x1 = (s, s) if axis == 0 else (-1, 1)
     y0, y1 = (s, s) if axis == 1 else (-1, 1)
     z0, z1 = (s, s) if axis == 2 else (ig[3], ig[4])
-    n0, n1, n2 = ig[0], ig[1], ig[2]
-    if 0 < cx < n0 - 1 and 0 < cy < n1 - 1 and (ig[3] == 0 or 0 < cz < n2 - 1):
+    n1, n2 = ig[1], ig[2]
+    if _off_faces(cx, cy, cz, ig):
         # away from the box faces: fixed offsets, no wrap (as in _full_scan)
         c0 = (cx * n1 + cy) * n2 + cz
         for ox in range(x0, x1 + 1):
