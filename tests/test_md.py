@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from numba import njit as njit_kernel
 
 from granmix import FreeCooling, Mixture, WhiteNoise
 from granmix._correlation import bmcsl, carnahan_starling, henderson
@@ -280,3 +281,43 @@ def test_prefetching_changes_nothing(monkeypatch, phi, heating, alpha):
         states.append([np.asarray(getattr(rep, k)).tobytes() for k in rep.STATE])
     assert states[0] == states[1]
     assert int(rep.tally[K.T_COLL]) == round(rep.n_steps * 0.5 * 500 / 2)
+
+
+@njit_kernel
+def _heap_change(hk, hi, hpos, who, new):
+    for q in range(who.shape[0]):
+        K._heap_set(hk, hi, hpos, who[q], new[q])
+
+
+@njit_kernel
+def _heap_drain(hk, hi, hpos, out):
+    for q in range(out.shape[0]):
+        out[q] = hk[0]
+        K._heap_set(hk, hi, hpos, hi[0], np.inf)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 7, 8, 100, 1001])
+def test_event_heap_against_sorting(n):
+    """The indexed heap of the event calendar: after heapify and random key
+    changes (``_heap_set``, sifting up or down) every parent is at most its
+    children, ``hpos`` inverts ``hi``, and taking the root and raising its key
+    to infinity n times yields the keys in sorted order (numpy's sort)."""
+    rng = np.random.default_rng(n)
+    keys = rng.random(n)
+    hk = np.empty(n)
+    hi = np.empty(n, dtype=np.int32)
+    hpos = np.empty(n, dtype=np.int32)
+    K.heapify(hk, hi, hpos, keys.copy())
+
+    who = rng.integers(0, n, 5 * n)
+    new = rng.random(5 * n)
+    _heap_change(hk, hi, hpos, who, new)
+    for w, v in zip(who, new):
+        keys[w] = v
+    kids = np.arange(1, n)
+    assert np.all(hk[(kids - 1) // 2] <= hk[kids])
+    np.testing.assert_array_equal(hpos[hi], np.arange(n))
+    np.testing.assert_array_equal(hk, keys[hi])
+    out = np.empty(n)
+    _heap_drain(hk, hi, hpos, out)
+    np.testing.assert_array_equal(out, np.sort(keys))

@@ -161,14 +161,20 @@ def _sift_down(hk, hi, hpos, k):
     n = hk.shape[0]
     key = hk[np.uint64(k)]
     it = hi[np.uint64(k)]
-    while True:
+    # nodes with two children first (no test for the second child), then at
+    # most one node with one
+    last = n - 2  # a node k has two children while 2 k + 2 <= n - 1
+    while 2 * k + 1 <= last:
         c = 2 * k + 1
-        if c >= n:
-            break
-        if c + 1 < n and hk[np.uint64(c + 1)] < hk[np.uint64(c)]:
+        if hk[np.uint64(c + 1)] < hk[np.uint64(c)]:
             c += 1
         if hk[np.uint64(c)] >= key:
-            break
+            _heap_put(hk, hi, hpos, k, key, it)
+            return
+        _heap_put(hk, hi, hpos, k, hk[np.uint64(c)], hi[np.uint64(c)])
+        k = c
+    c = 2 * k + 1
+    if c < n and hk[np.uint64(c)] < key:
         _heap_put(hk, hi, hpos, k, hk[np.uint64(c)], hi[np.uint64(c)])
         k = c
     _heap_put(hk, hi, hpos, k, key, it)
