@@ -96,6 +96,7 @@ def test_data_goes_to_the_disk_while_it_is_written(capsys, tmp_path, monkeypatch
     # the written part handed to the disk every SYNC_BYTES (here every few blocks), in a
     # thread; the bytes are those of a table written without it
     import os
+    import time
 
     src = tmp_path / "t.csv"
     _binary_table(src, 600)
@@ -113,6 +114,20 @@ def test_data_goes_to_the_disk_while_it_is_written(capsys, tmp_path, monkeypatch
 
     monkeypatch.setattr(os, "fdatasync", fdatasync)
     monkeypatch.setattr(ratio_table, "SYNC_BYTES", 20_000)
+    # the writer waits for each hand-over it requests, so that none coalesces with the
+    # next (the thread may run late on a loaded machine: one sync for several requests,
+    # or none before the end, is allowed in a run but would make the count vary here)
+    wrote = ratio_table._Syncer.wrote
+
+    def wrote_and_wait(self, size):
+        n0, before = len(calls), self._pending
+        wrote(self, size)
+        if self._pending < before + size:  # a hand-over was requested
+            deadline = time.monotonic() + 30
+            while len(calls) == n0 and time.monotonic() < deadline:
+                time.sleep(0.001)
+
+    monkeypatch.setattr(ratio_table._Syncer, "wrote", wrote_and_wait)
     code, _, err = cli(capsys, "ratio", "--table", str(src), "--out", str(tmp_path / "b.csv"))
     assert code == 0, err
     size = (tmp_path / "b.csv").stat().st_size
