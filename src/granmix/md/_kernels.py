@@ -225,48 +225,6 @@ def _off_faces(cx, cy, cz, ig):
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _full_scan(pv, cc, head, nxt, i, t, g, ig):
-    """Best (dt, partner) over the 3^d neighbour cells of i (i at time t)."""
-    L0, L1, L2 = g[0], g[1], g[2]
-    n0, n1, n2 = ig[0], ig[1], ig[2]
-    u = np.uint64(i)  # >= 0: no wrap-around code
-    cx, cy, cz = cc[u, 0], cc[u, 1], cc[u, 2]
-    best = INF
-    bp = -1
-    if _off_faces(cx, cy, cz, ig):
-        # away from the box faces (most cells): the neighbours at fixed offsets,
-        # no wrap (a third of the instructions of the cell walk at packing 0.1)
-        c0 = (cx * n1 + cy) * n2 + cz
-        for ox in range(-1, 2):
-            for oy in range(-1, 2):
-                base = c0 + ox * (n1 * n2) + oy * n2
-                for oz in range(ig[3], ig[4] + 1):
-                    best, bp = _scan_cell(pv, head, nxt, i, base + oz, t, L0, L1, L2, best, bp)
-        return best, bp
-    for ox in range(-1, 2):
-        x2 = cx + ox
-        if x2 < 0:
-            x2 += n0
-        elif x2 >= n0:
-            x2 -= n0
-        for oy in range(-1, 2):
-            y2 = cy + oy
-            if y2 < 0:
-                y2 += n1
-            elif y2 >= n1:
-                y2 -= n1
-            base = (x2 * n1 + y2) * n2
-            for oz in range(ig[3], ig[4] + 1):
-                z2 = cz + oz
-                if z2 < 0:
-                    z2 += n2
-                elif z2 >= n2:
-                    z2 -= n2
-                best, bp = _scan_cell(pv, head, nxt, i, base + z2, t, L0, L1, L2, best, bp)
-    return best, bp
-
-
-@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _wrapc(c, n):
     if c < 0:
         return c + n
@@ -276,18 +234,17 @@ def _wrapc(c, n):
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _layer_scan(pv, cc, head, nxt, i, t, g, ig, axis, up, best, bp):
-    """Scan the layer of cells that became neighbours after a crossing."""
+def _scan_block(pv, cc, head, nxt, i, t, g, ig, x0, x1, y0, y1, z0, z1, best, bp):
+    """Best (dt, partner) over the cells at offsets [x0, x1] x [y0, y1] x [z0, z1]
+    from i's cell (i at time t) among the contacts earlier than ``best``.  From a
+    cell away from the box faces (most cells) the neighbours are at fixed offsets
+    of the cell index; only on the faces is each one's coordinate wrapped (a
+    third of the instructions of the cell walk at packing 0.1, docs/md.md)."""
     L0, L1, L2 = g[0], g[1], g[2]
+    n1, n2 = ig[1], ig[2]
     u = np.uint64(i)  # >= 0: no wrap-around code
     cx, cy, cz = cc[u, 0], cc[u, 1], cc[u, 2]
-    s = 1 if up else -1
-    x0, x1 = (s, s) if axis == 0 else (-1, 1)
-    y0, y1 = (s, s) if axis == 1 else (-1, 1)
-    z0, z1 = (s, s) if axis == 2 else (ig[3], ig[4])
-    n1, n2 = ig[1], ig[2]
     if _off_faces(cx, cy, cz, ig):
-        # away from the box faces: fixed offsets, no wrap (as in _full_scan)
         c0 = (cx * n1 + cy) * n2 + cz
         for ox in range(x0, x1 + 1):
             for oy in range(y0, y1 + 1):
@@ -295,15 +252,35 @@ def _layer_scan(pv, cc, head, nxt, i, t, g, ig, axis, up, best, bp):
                 for oz in range(z0, z1 + 1):
                     best, bp = _scan_cell(pv, head, nxt, i, base + oz, t, L0, L1, L2, best, bp)
         return best, bp
+    n0 = ig[0]
     for ox in range(x0, x1 + 1):
-        x2 = _wrapc(cx + ox, ig[0])
+        x2 = cx + ox
+        x2 = x2 + n0 if x2 < 0 else (x2 - n0 if x2 >= n0 else x2)
         for oy in range(y0, y1 + 1):
-            y2 = _wrapc(cy + oy, ig[1])
-            base = (x2 * ig[1] + y2) * ig[2]
+            y2 = cy + oy
+            y2 = y2 + n1 if y2 < 0 else (y2 - n1 if y2 >= n1 else y2)
+            base = (x2 * n1 + y2) * n2
             for oz in range(z0, z1 + 1):
-                z2 = _wrapc(cz + oz, ig[2])
+                z2 = cz + oz
+                z2 = z2 + n2 if z2 < 0 else (z2 - n2 if z2 >= n2 else z2)
                 best, bp = _scan_cell(pv, head, nxt, i, base + z2, t, L0, L1, L2, best, bp)
     return best, bp
+
+
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
+def _full_scan(pv, cc, head, nxt, i, t, g, ig):
+    """Best (dt, partner) over the 3^d neighbour cells of i (i at time t)."""
+    return _scan_block(pv, cc, head, nxt, i, t, g, ig, -1, 1, -1, 1, ig[3], ig[4], INF, -1)
+
+
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
+def _layer_scan(pv, cc, head, nxt, i, t, g, ig, axis, up, best, bp):
+    """Scan the layer of cells that became neighbours after a crossing."""
+    s = 1 if up else -1
+    x0, x1 = (s, s) if axis == 0 else (-1, 1)
+    y0, y1 = (s, s) if axis == 1 else (-1, 1)
+    z0, z1 = (s, s) if axis == 2 else (ig[3], ig[4])
+    return _scan_block(pv, cc, head, nxt, i, t, g, ig, x0, x1, y0, y1, z0, z1, best, bp)
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
@@ -1165,7 +1142,7 @@ def _positions(pv, t, g):
 @njit(cache=True, fastmath=FAST, error_model="numpy")
 def _grid(pos, g, rc):
     """Cells of width >= rc (one cell along an axis shorter than 3 rc):
-    returns (nc, order, start, cid) of a counting sort of the particles by cell."""
+    returns (nc, order, start) of a counting sort of the particles by cell."""
     n = pos.shape[0]
     nc = np.empty(3, dtype=np.int64)
     for k in range(3):
@@ -1190,7 +1167,7 @@ def _grid(pos, g, rc):
     for i in range(n):
         order[fill[cid[i]]] = i
         fill[cid[i]] += 1
-    return nc, order, start, cid
+    return nc, order, start
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
@@ -1199,7 +1176,7 @@ def _near_pairs(pv, species, t, g, rc, ns, width, nbins, hist):
     (if nbins > 0) the histogram of r/sigma_ij - 1 in [0, width) per species
     pair (upper triangle) added to ``hist`` (ns, ns, nbins)."""
     pos = _positions(pv, t, g)
-    nc, order, start, cid = _grid(pos, g, rc)
+    nc, order, start = _grid(pos, g, rc)
     n = pos.shape[0]
     # the particles' positions, radii and species in cell order (contiguous
     # loads); each pair once, as (q0, q) with q > q0 in that order; the square
