@@ -4,8 +4,9 @@ Loads a previous ``_kernels.py`` (OLD, a file of another checkout, e.g. made by
 ``git archive HEAD src | tar -x -C /tmp/md-old``) beside the installed one,
 melts one state with the installed engine, gives each kernel its own copy of
 it and alternates them step by step (order swapped every round), so that a
-change of the machine's load hits both alike.  Meant for changes that keep
-the ``run_steps`` arguments and the trajectory (the two copies must end
+change of the machine's load hits both alike.  Each kernel takes the replica's
+arrays named by its own ``_steps`` parameters (so a new derived array may be
+added).  Meant for changes that keep the trajectory (the two copies must end
 bitwise equal: checked), or, with ``--new-trajectory``, for a change that
 keeps the dynamics but not the order of its floating-point operations (the
 copies then drift apart like two runs of one state, and are not compared).
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import inspect
 import sys
 import time
 
@@ -31,11 +33,14 @@ from granmix.md import _kernels as K
 from granmix.md import default_kicks
 from granmix.md._engine import Config, Replica
 
-#: run_steps arguments taken from the replica (then the tables, n_steps, k0, records)
-ARGS = ("pv", "ctr", "nbr", "nn", "species", "cnt", "ev_p", "ev_cnt", "cand_t", "cand_p",
-        "cand_cnt", "kick_t", "tlast", "cell", "cc", "head", "nxt", "prv", "hk", "hi", "hpos",
-        "rng", "clock", "counts", "tally", "hist", "vir", "mass", "alpha", "g", "ig", "fpar",
-        "ipar")
+
+
+def state_args(kernels) -> list[str]:
+    """The names of the run_steps arguments of a kernel module that are taken
+    from the replica: those of its ``_steps`` after ``lists_t`` and before the
+    tables (then come n_steps, k0 and the records)."""
+    names = list(inspect.signature(kernels._steps.py_func).parameters)
+    return names[1:names.index("zx")]
 
 
 def main(argv=None):
@@ -67,7 +72,10 @@ def main(argv=None):
     rep.advance(1)
     rep.fpar[0] = a.coll
     rec = [r[:1].copy() for r in rep._rec]
-    state = {name: [getattr(rep, k).copy() for k in ARGS] for name in ("old", "new")}
+    # each kernel gets the arrays it takes (a derived array the old one lacks is
+    # made by the replica; the two kernels must agree on all others)
+    state = {name: [getattr(rep, k).copy() for k in state_args(mod)]
+             for name, mod in (("old", old), ("new", K))}
     run = {"old": old.run_steps, "new": K.run_steps}
     k0 = int(round(a.melt / a.coll))
     step = {"old": k0, "new": k0}

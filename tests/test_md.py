@@ -283,6 +283,31 @@ def test_prefetching_changes_nothing(monkeypatch, phi, heating, alpha):
     assert int(rep.tally[K.T_COLL]) == round(rep.n_steps * 0.5 * 500 / 2)
 
 
+@pytest.mark.parametrize("dim,phi,heating", [(3, 0.1, WhiteNoise()), (2, 0.3, None)])
+def test_cell_occupancy_bits_follow_the_cell_lists(dim, phi, heating):
+    """The cell scans skip empty cells by a bitset (``Replica.occ``, one bit per
+    cell) kept beside the cell lists: after every step (cell crossings, spatial
+    sorts, the rebuilds of white noise) it says which cells are not empty, read
+    from the lists by numpy; a replica loaded from a checkpoint remakes it."""
+    from granmix.md._engine import SORT_EVERY
+
+    mix = Mixture.create([1.0, 0.5], [1.0, 0.7], [1.0, 1.0], 0.8, dim=dim, packing=phi)
+    rep = _replica(mix, heating, particles=400, collisions=SORT_EVERY + 5.0, step=5.0)
+    assert not rep.lists
+    while not rep.done:
+        rep.advance(1)
+        bits = np.unpackbits(rep.occ.view(np.uint8), bitorder="little")
+        assert np.array_equal(bits[:rep.ncells], rep.head >= 0)
+        assert not bits[rep.ncells:].any()
+    assert rep.tally[K.T_SORT] >= 1 and rep.tally[K.T_CROSS] > 0
+    if heating is not None:
+        assert rep.tally[K.T_REBUILD] >= 1
+    again = _replica(mix, heating, particles=400, collisions=SORT_EVERY + 5.0, step=5.0)
+    assert not np.array_equal(again.occ, rep.occ)
+    again.load_bytes(rep.to_bytes())
+    assert np.array_equal(again.occ, rep.occ)
+
+
 @njit_kernel
 def _heap_change(hk, hi, hpos, who, new):
     for q in range(who.shape[0]):

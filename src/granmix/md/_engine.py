@@ -218,6 +218,14 @@ def checkpoint_header(source) -> dict | None:
     return header if isinstance(header, dict) else None
 
 
+def occupancy(head: np.ndarray, words: int) -> np.ndarray:
+    """The occupancy bitset of the cell scans: bit c (of ``words`` 64-bit words,
+    little-endian) set where cell c's list is not empty (``head[c] >= 0``)."""
+    bits = np.zeros(64 * words, dtype=bool)
+    bits[:head.shape[0]] = head >= 0
+    return np.packbits(bits, bitorder="little").view("<u8")
+
+
 def old_format_message(where, header: dict) -> str:
     """Why an EDMD checkpoint of another format version is not resumed."""
     return (f"{where} is an EDMD checkpoint of format version {header.get('version')!r}, "
@@ -444,6 +452,9 @@ class Replica:
         self.cell = np.zeros(n, dtype=np.int32)
         self.cc = np.zeros((ncl, 3), dtype=np.int32)  # cell coordinates
         self.head = np.zeros(self.ncells, dtype=np.int32)
+        # cell scans: one bit per cell, set where the cell is not empty (derived from
+        # head: not saved; a last word of padding)
+        self.occ = np.zeros(0 if self.lists else self.ncells // 64 + 2, dtype=np.uint64)
         self.nxt = np.zeros(n, dtype=np.int32)
         self.prv = np.zeros(n, dtype=np.int32)
         self.hk = np.zeros(n)
@@ -459,8 +470,8 @@ class Replica:
                             self.tally)
             self._check_lists()
         else:
-            K.rebuild(self.pv, self.cell, self.cc, self.head, self.nxt, self.prv, self.cnt,
-                      self.ev_p, self.ev_cnt, self.cand_t, self.cand_p, self.cand_cnt,
+            K.rebuild(self.pv, self.cell, self.cc, self.head, self.occ, self.nxt, self.prv,
+                      self.cnt, self.ev_p, self.ev_cnt, self.cand_t, self.cand_p, self.cand_cnt,
                       self.kick_t, self.hk, self.hi, self.hpos, self.clock, self.g, self.ig)
         self.counts = np.zeros((ns, ns), dtype=np.int64)
         self.hist = np.zeros((ns, HIST_BINS))
@@ -512,7 +523,7 @@ class Replica:
             rec = [a[:k] for a in self._rec]
             K.run_steps(self.pv, self.ctr, self.nbr, self.nn, self.species, self.cnt,
                         self.ev_p, self.ev_cnt, self.cand_t, self.cand_p, self.cand_cnt,
-                        self.kick_t, self.tlast, self.cell, self.cc, self.head, self.nxt,
+                        self.kick_t, self.tlast, self.cell, self.cc, self.head, self.occ, self.nxt,
                         self.prv, self.hk, self.hi, self.hpos, self.rng,
                         self.clock, self.counts, self.tally, self.hist, self.vir, self.mass,
                         self.alpha, self.g, self.ig, self.fpar, self.ipar, DK.ZIG_X, DK.ZIG_R,
@@ -593,6 +604,8 @@ class Replica:
                 and header.get("version") != FORMAT_VERSION:
             raise ParameterError("checkpoint", old_format_message(where, header))
         _DSMCReplica.load_bytes(self, data, where)
+        if not self.lists:
+            self.occ[:] = occupancy(self.head, self.occ.shape[0])
 
     @property
     def alpha(self) -> np.ndarray:

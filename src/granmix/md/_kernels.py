@@ -35,6 +35,7 @@ import math
 
 import numpy as np
 from numba import njit
+from numba.cpython.unsafe.numbers import trailing_zeros
 
 from granmix.dsmc._kernels import _next, _normal, _prefetch, _prefetch1, _unit
 
@@ -234,7 +235,30 @@ def _wrapc(c, n):
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _scan_block(pv, cc, head, nxt, i, t, g, ig, x0, x1, y0, y1, z0, z1, best, bp):
+def _occ_bits(occ, b):
+    """The 64 bits of the occupancy bitset from bit b >= 0 on (occ has a last
+    word of padding)."""
+    bu = np.uint64(b)
+    w = bu >> np.uint64(6)
+    sh = bu & np.uint64(63)
+    # the second word shifted in two steps: a shift by 64 is undefined
+    return (occ[w] >> sh) | ((occ[w + np.uint64(1)] << np.uint64(1)) << (np.uint64(63) - sh))
+
+
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
+def _occ_set(occ, c, on):
+    """Mark cell c as occupied (on) or empty."""
+    cu = np.uint64(c)
+    w = cu >> np.uint64(6)
+    bit = np.uint64(1) << (cu & np.uint64(63))
+    if on:
+        occ[w] |= bit
+    else:
+        occ[w] &= ~bit
+
+
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
+def _scan_block(pv, cc, head, occ, nxt, i, t, g, ig, x0, x1, y0, y1, z0, z1, best, bp):
     """Best (dt, partner) over the cells at offsets [x0, x1] x [y0, y1] x [z0, z1]
     from i's cell (i at time t) among the contacts earlier than ``best``.  From a
     cell away from the box faces (most cells) the neighbours are at fixed offsets
@@ -245,12 +269,17 @@ def _scan_block(pv, cc, head, nxt, i, t, g, ig, x0, x1, y0, y1, z0, z1, best, bp
     u = np.uint64(i)  # >= 0: no wrap-around code
     cx, cy, cz = cc[u, 0], cc[u, 1], cc[u, 2]
     if _off_faces(cx, cy, cz, ig):
-        c0 = (cx * n1 + cy) * n2 + cz
+        # the column's cells z0..z1 are consecutive bits of occ (1: not empty)
+        c0 = (cx * n1 + cy) * n2 + cz + z0
+        m = np.uint64((1 << (z1 - z0 + 1)) - 1)
         for ox in range(x0, x1 + 1):
             for oy in range(y0, y1 + 1):
-                base = c0 + ox * (n1 * n2) + oy * n2
-                for oz in range(z0, z1 + 1):
-                    best, bp = _scan_cell(pv, head, nxt, i, base + oz, t, L0, L1, L2, best, bp)
+                b = c0 + ox * (n1 * n2) + oy * n2
+                bits = _occ_bits(occ, b) & m
+                while bits != 0:
+                    q = np.int64(trailing_zeros(bits))
+                    bits &= bits - np.uint64(1)
+                    best, bp = _scan_cell(pv, head, nxt, i, b + q, t, L0, L1, L2, best, bp)
         return best, bp
     n0 = ig[0]
     for ox in range(x0, x1 + 1):
@@ -268,19 +297,19 @@ def _scan_block(pv, cc, head, nxt, i, t, g, ig, x0, x1, y0, y1, z0, z1, best, bp
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _full_scan(pv, cc, head, nxt, i, t, g, ig):
+def _full_scan(pv, cc, head, occ, nxt, i, t, g, ig):
     """Best (dt, partner) over the 3^d neighbour cells of i (i at time t)."""
-    return _scan_block(pv, cc, head, nxt, i, t, g, ig, -1, 1, -1, 1, ig[3], ig[4], INF, -1)
+    return _scan_block(pv, cc, head, occ, nxt, i, t, g, ig, -1, 1, -1, 1, ig[3], ig[4], INF, -1)
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _layer_scan(pv, cc, head, nxt, i, t, g, ig, axis, up, best, bp):
+def _layer_scan(pv, cc, head, occ, nxt, i, t, g, ig, axis, up, best, bp):
     """Scan the layer of cells that became neighbours after a crossing."""
     s = 1 if up else -1
     x0, x1 = (s, s) if axis == 0 else (-1, 1)
     y0, y1 = (s, s) if axis == 1 else (-1, 1)
     z0, z1 = (s, s) if axis == 2 else (ig[3], ig[4])
-    return _scan_block(pv, cc, head, nxt, i, t, g, ig, x0, x1, y0, y1, z0, z1, best, bp)
+    return _scan_block(pv, cc, head, occ, nxt, i, t, g, ig, x0, x1, y0, y1, z0, z1, best, bp)
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
@@ -353,7 +382,7 @@ def _cell_of(pv, i, g, ig, c):
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
-def rebuild(pv, cell, cc, head, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt, kick_t,
+def rebuild(pv, cell, cc, head, occ, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt, kick_t,
             hk, hi, hpos, clock, g, ig):
     """Bring every particle to the clock's time, wrap positions into the box,
     rebuild the cell lists and schedule every particle afresh."""
@@ -361,11 +390,13 @@ def rebuild(pv, cell, cc, head, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p, can
     t = clock[0]
     for c in range(head.shape[0]):
         head[c] = -1
+    occ[:] = 0
     for i in range(n):
         _advance(pv, i, t)
         for k in range(3):
             pv[i, k] = _into_box(pv[i, k], g[k])
         c = _cell_of(pv, i, g, ig, cc[i])
+        _occ_set(occ, c, True)
         cell[i] = c
         prv[i] = -1
         nxt[i] = head[c]
@@ -375,7 +406,7 @@ def rebuild(pv, cell, cc, head, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p, can
     keys = np.full(n, INF)
     heapify(hk, hi, hpos, keys)
     for i in range(n):
-        dtc, pc = _full_scan(pv, cc, head, nxt, i, t, g, ig)
+        dtc, pc = _full_scan(pv, cc, head, occ, nxt, i, t, g, ig)
         if pc >= 0:
             cand_cnt[i] = cnt[pc]
         _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, hk, hi,
@@ -755,7 +786,7 @@ def _coarse(pv, t, g, dim, m, mass, species, temp_mix):
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
-def spatial_sort(pv, species, cnt, kick_t, tlast, cell, cc, head, nxt, prv, ev_p, ev_cnt,
+def spatial_sort(pv, species, cnt, kick_t, tlast, cell, cc, head, occ, nxt, prv, ev_p, ev_cnt,
                  cand_t, cand_p, cand_cnt, hk, hi, hpos, clock, g, ig):
     """Renumber the particles in the order of their cells (a counting sort on
     the cell index, so that neighbours in space are near in memory), then
@@ -766,18 +797,18 @@ def spatial_sort(pv, species, cnt, kick_t, tlast, cell, cc, head, nxt, prv, ev_p
     cnt[:] = cnt[perm]
     kick_t[:] = kick_t[perm]
     tlast[:] = tlast[perm]
-    rebuild(pv, cell, cc, head, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt, kick_t,
-            hk, hi, hpos, clock, g, ig)
+    rebuild(pv, cell, cc, head, occ, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt,
+            kick_t, hk, hi, hpos, clock, g, ig)
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _rescan(lists, i, t, pv, ctr, nbr, nn, cc, head, nxt, cnt, ev_p, ev_cnt, cand_t, cand_p,
+def _rescan(lists, i, t, pv, ctr, nbr, nn, cc, head, occ, nxt, cnt, ev_p, ev_cnt, cand_t, cand_p,
             cand_cnt, kick_t, hk, hi, hpos, g, ig):
     """Schedule i (at time t) afresh: from its neighbour list, or from its 3^d cells."""
     if lists:
         _schedule(i, t, pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, hk, hi, hpos, g)
         return
-    dtc, pc = _full_scan(pv, cc, head, nxt, i, t, g, ig)
+    dtc, pc = _full_scan(pv, cc, head, occ, nxt, i, t, g, ig)
     if pc >= 0:
         cand_cnt[np.uint64(i)] = cnt[np.uint64(pc)]
     _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, hk, hi, hpos, dtc, pc)
@@ -844,7 +875,8 @@ def _fetch_rows(pv, cc, head, i, ig):
 # ------------------------------------------------------------- main loop
 @njit(cache=True, fastmath=FAST, error_model="numpy")
 def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt,
-           kick_t, tlast, cell, cc, head, nxt, prv, hk, hi, hpos, rng, clock, counts, tally, hist,
+           kick_t, tlast, cell, cc, head, occ, nxt, prv, hk, hi, hpos, rng, clock, counts, tally,
+           hist,
            vir, mass, alpha, g, ig, fpar, ipar, zx, zr, n_steps, k0, rec_t, rec_T, rec_q, rec_vir,
            rec_T0, rec_flow, rec_dens, rec_c):
     """Run ``n_steps`` steps of ``fpar[0]`` collisions per particle each.
@@ -1009,8 +1041,12 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
                         c3 = ig[ax] - 1
                         pv[iu, ax] += g[ax]
                 cc[iu, ax] = c3
-                _move_cell(cell, head, nxt, prv, i, (cc[iu, 0] * ig[1] + cc[iu, 1]) * ig[2]
-                           + cc[iu, 2])
+                c_old = cell[iu]
+                c_new = (cc[iu, 0] * ig[1] + cc[iu, 1]) * ig[2] + cc[iu, 2]
+                _move_cell(cell, head, nxt, prv, i, c_new)
+                if head[np.uint64(c_old)] < 0:
+                    _occ_set(occ, c_old, False)
+                _occ_set(occ, c_new, True)
                 # only the new layer is scanned while i's candidate is valid or i has
                 # none: every other pair of the old cells is then one that does not
                 # collide, one later than the candidate, or one the other particle
@@ -1020,14 +1056,14 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
                 pc = cand_p[iu]
                 if pc < 0 or (cnt[np.uint64(pc)] == cand_cnt[iu] and cand_t[iu] >= t):
                     dtc = cand_t[iu] - t if pc >= 0 else INF
-                    dtc, pc = _layer_scan(pv, cc, head, nxt, i, t, g, ig, ax, up, dtc, pc)
+                    dtc, pc = _layer_scan(pv, cc, head, occ, nxt, i, t, g, ig, ax, up, dtc, pc)
                     if pc >= 0:
                         cand_cnt[iu] = cnt[np.uint64(pc)]
                     _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t,
                             hk, hi, hpos, dtc, pc)
                     r0 = -1
             while r0 >= 0:
-                _rescan(lists, r0, t, pv, ctr, nbr, nn, cc, head, nxt, cnt, ev_p, ev_cnt,
+                _rescan(lists, r0, t, pv, ctr, nbr, nn, cc, head, occ, nxt, cnt, ev_p, ev_cnt,
                         cand_t, cand_p, cand_cnt, kick_t, hk, hi, hpos, g, ig)
                 r0 = r1
                 r1 = -1
@@ -1053,7 +1089,7 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
                                        head, nxt, prv, ev_p, ev_cnt, hk, hi, hpos, clock, g,
                                        tally)
                 else:
-                    spatial_sort(pv, species, cnt, kick_t, tlast, cell, cc, head, nxt, prv,
+                    spatial_sort(pv, species, cnt, kick_t, tlast, cell, cc, head, occ, nxt, prv,
                                  ev_p, ev_cnt, cand_t, cand_p, cand_cnt, hk, hi, hpos, clock,
                                  g, ig)
         # ---- end of step: record
@@ -1108,7 +1144,7 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
                 reschedule(pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, hk, hi, hpos, clock, g,
                            tally)
             else:
-                rebuild(pv, cell, cc, head, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p,
+                rebuild(pv, cell, cc, head, occ, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p,
                         cand_cnt, kick_t, hk, hi, hpos, clock, g, ig)
     rng[0], rng[1], rng[2], rng[3] = s0, s1, s2, s3
 
