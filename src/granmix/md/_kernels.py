@@ -319,18 +319,14 @@ def _cross_dt(pv, i, cc, g):
     code = NONE
     i = np.uint64(i)  # >= 0: no wrap-around code
     for k in range(3):
+        # without branches on the sign of v (at random: mispredicted half the time)
         v = pv[i, 3 + k]
-        ck = cc[i, k]
-        if v > 0.0:
-            dt = ((ck + 1) * g[3 + k] - pv[i, k]) / v
-            if dt < best:
-                best = dt
-                code = CROSS - (2 * k + 1)
-        elif v < 0.0:
-            dt = (ck * g[3 + k] - pv[i, k]) / v
-            if dt < best:
-                best = dt
-                code = CROSS - 2 * k
+        up = 1 if v > 0.0 else 0
+        dt = ((cc[i, k] + up) * g[3 + k] - pv[i, k]) / v
+        dt = dt if v != 0.0 else INF
+        if dt < best:
+            best = dt
+            code = CROSS - (2 * k + up)
     if best < 0.0:
         best = 0.0
     return best, code
