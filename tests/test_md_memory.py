@@ -104,6 +104,9 @@ def test_online_blocks_give_the_plain_means_of_the_steps(monkeypatch, heating):
     half = len(dt) // 2
     assert res.structure.flow_index == pytest.approx(flow[nb:][half:].mean(), rel=1e-12)
     assert res.structure.density_index == pytest.approx(dens[nb:][half:].mean(), rel=1e-12)
+    # the indices are computed only over the steps they are averaged over
+    assert not flow[:nb + half].any() and not dens[:nb + half].any()
+    assert np.all(flow[nb + half:] > 0) and np.all(dens[nb + half:] > 0)
     assert res.temperature_ratio == pytest.approx(Tp[:, 0].sum() / Tp[:, 1].sum(), rel=1e-12)
     # error bars: the previous estimator on the same steps
     old_T, old_err = E.mean_and_error(E.batch_values(Tp))

@@ -377,10 +377,11 @@ class Replica:
         m = int(max(2, min(8, math.floor((n / 20.0) ** (1.0 / d)))))
         sort_every = max(1, int(round(SORT_EVERY * n / 2)))
         fetch = (2 if phi >= FETCH_ROWS_PACKING else 1) if n >= FETCH_PARTICLES else 0
-        self.ipar = np.array([self.mode, d, self.n_burn, recenter, 1, m, sort_every,
-                              int(self.lists), fetch], dtype=np.int64)
-        # the homogeneity indices are averaged over the steps from here on
+        # the homogeneity indices are averaged over the steps from here on (and
+        # computed only there)
         self.late_from = self.n_burn + self.n_prod // 2
+        self.ipar = np.array([self.mode, d, self.n_burn, recenter, 1, m, sort_every,
+                              int(self.lists), fetch, self.late_from], dtype=np.int64)
         ns = len(self.mass)
         self.columns = record_columns(ns)
         # one kernel call's per-step records (at most RECORD_STEPS steps) and

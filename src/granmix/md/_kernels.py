@@ -78,7 +78,7 @@ N_TALLY = 11
 # ipar: 0 mode, 1 dim, 2 n_burn, 3 recenter every, 4 hist on, 5 coarse m,
 #       6 collisions between two spatial sorts (0: never), 7 neighbour lists (0: cells),
 #       8 prefetching (0: none, 1: see _steps, 2: also the rows of the cells' first
-#       particles)
+#       particles), 9 first step of the homogeneity indices (0 before it)
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
@@ -878,8 +878,8 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
     """Run ``n_steps`` steps of ``fpar[0]`` collisions per particle each.
 
     At each step's end: the species temperatures and q about the centre of
-    mass, the collisional virial of the step and the homogeneity indices are
-    recorded; then the heating's global action (white noise: centre-of-mass
+    mass, the collisional virial of the step and (from step ipar[9] on) the
+    homogeneity indices are recorded; then the heating's global action (white noise: centre-of-mass
     velocity removed every ipar[3] steps; free cooling: velocities rescaled to
     the target temperature once the mixture temperature fell below a
     quarter of it) with a full rebuild of the event calendar.  ``lists_t`` is
@@ -1105,7 +1105,9 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
             for b in range(ns):
                 rec_c[ks, a, b] = counts[a, b]
         rec_T0[ks] = clock[1]
-        flow, dens = _coarse(pv, t, g, dim, ipar[5], mass, species, tmix)
+        flow = dens = 0.0  # the indices are averaged over the late steps only
+        if kstep >= ipar[9]:
+            flow, dens = _coarse(pv, t, g, dim, ipar[5], mass, species, tmix)
         rec_flow[ks] = flow
         rec_dens[ks] = dens
         if ipar[4] != 0 and kstep >= ipar[2]:
