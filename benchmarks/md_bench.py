@@ -92,8 +92,11 @@ def _timed_step(rep):
 
 
 def state_bytes(rep):
-    return sum(np.asarray(getattr(rep, k)).nbytes for k in rep.STATE
-               if not k.startswith("rec_")) / rep.pv.shape[0]
+    """Bytes per particle of the replica's arrays: the saved state and the
+    derived cell-occupancy bits (not the records and tables of fixed size,
+    about 160 kB whatever the number of particles)."""
+    arrays = [np.asarray(getattr(rep, k)) for k in rep.STATE] + [rep.occ]
+    return sum(a.nbytes for a in arrays) / rep.pv.shape[0]
 
 
 def peer(particles, packing, ratio, collisions):
