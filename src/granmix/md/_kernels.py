@@ -1204,6 +1204,34 @@ def _grid(pos, g, rc):
     return nc, order, start
 
 
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
+def _near_range(sp, ss, q0, lo, hi, g, best, width, nbins, hist):
+    """The pairs (q0, q) for q in [lo, hi) of the cell-ordered rows sp (x, y, z,
+    radius) and species ss: the smallest gap ``best`` so far, updated, and the
+    histogram of the gaps below ``width``; the square root only for a pair that
+    can count: r < sigma (1 + max(best, width))."""
+    x0, y0, z0, r0 = sp[q0, 0], sp[q0, 1], sp[q0, 2], sp[q0, 3]
+    for q in range(lo, hi):
+        dx = _wrap(sp[q, 0] - x0, g[0])
+        dy = _wrap(sp[q, 1] - y0, g[1])
+        dz = _wrap(sp[q, 2] - z0, g[2])
+        s = r0 + sp[q, 3]
+        d2 = dx * dx + dy * dy + dz * dz
+        lim = s * (1.0 + max(best, width)) * (1.0 + 1e-9)
+        if d2 >= lim * lim:
+            continue
+        x = math.sqrt(d2) / s - 1.0
+        if x < best:
+            best = x
+        if nbins > 0 and 0.0 <= x < width:
+            a = ss[q0]
+            b = ss[q]
+            if a > b:
+                a, b = b, a
+            hist[a, b, int(x / width * nbins)] += 1.0
+    return best
+
+
 @njit(cache=True, fastmath=FAST, error_model="numpy")
 def _near_pairs(pv, species, t, g, rc, ns, width, nbins, hist):
     """Smallest (r_ij - sigma_ij)/sigma_ij over the pairs closer than rc, and
@@ -1213,50 +1241,58 @@ def _near_pairs(pv, species, t, g, rc, ns, width, nbins, hist):
     nc, order, start = _grid(pos, g, rc)
     n = pos.shape[0]
     # the particles' positions, radii and species in cell order (contiguous
-    # loads); each pair once, as (q0, q) with q > q0 in that order; the square
-    # root only for a pair that can count: r < sigma (1 + max(best, width))
+    # loads); each pair of cells once: a cell with the half of its 3^d
+    # neighbours after it in the order of the offsets (ox, oy, oz), which maps
+    # to distinct cells as an axis has 1 or at least 3 cells; the pairs within
+    # a cell as (q0, q) with q > q0 in cell order.  The particles of cells next
+    # to each other in that order (a column along z) are one range of rows.
     sp = np.empty((n, 4))
     ss = np.empty(n, dtype=np.int64)
     for q in range(n):
         i = order[q]
         sp[q, 0], sp[q, 1], sp[q, 2], sp[q, 3] = pos[i, 0], pos[i, 1], pos[i, 2], pv[i, 7]
         ss[q] = species[i]
+    fwd = np.empty((13, 3), dtype=np.int64)  # the offsets after (0, 0, 0)
+    nf = 0
+    for ox in range(-1 if nc[0] > 1 else 0, 2 if nc[0] > 1 else 1):
+        for oy in range(-1 if nc[1] > 1 else 0, 2 if nc[1] > 1 else 1):
+            for oz in range(-1 if nc[2] > 1 else 0, 2 if nc[2] > 1 else 1):
+                if ox > 0 or (ox == 0 and (oy > 0 or (oy == 0 and oz > 0))):
+                    fwd[nf, 0], fwd[nf, 1], fwd[nf, 2] = ox, oy, oz
+                    nf += 1
+    rlo = np.empty(13, dtype=np.int64)  # ranges of rows of a cell's forward cells
+    rhi = np.empty(13, dtype=np.int64)
     best = INF
-    nb = np.empty(27, dtype=np.int64)  # the neighbour cells of a cell
-    for c in range(nc[0] * nc[1] * nc[2]):
-        if start[c + 1] == start[c]:
+    n0, n1, n2 = nc[0], nc[1], nc[2]
+    cx, cy, cz = 0, 0, -1  # the cell's coordinates, counted along (no divisions:
+    for c in range(n0 * n1 * n2):  # they were 0.4 of 1.4 ms at 10,976, packing 0.1)
+        cz += 1
+        if cz == n2:
+            cz = 0
+            cy += 1
+            if cy == n1:
+                cy = 0
+                cx += 1
+        a, b = start[c], start[c + 1]
+        if a == b:
             continue
-        cz = c % nc[2]
-        cy = (c // nc[2]) % nc[1]
-        cx = c // (nc[2] * nc[1])
-        m = 0
-        for ox in range(-1 if nc[0] > 1 else 0, 2 if nc[0] > 1 else 1):
-            x2 = (cx + ox) % nc[0]
-            for oy in range(-1 if nc[1] > 1 else 0, 2 if nc[1] > 1 else 1):
-                y2 = (cy + oy) % nc[1]
-                for oz in range(-1 if nc[2] > 1 else 0, 2 if nc[2] > 1 else 1):
-                    nb[m] = (x2 * nc[1] + y2) * nc[2] + (cz + oz) % nc[2]
-                    m += 1
-        for q0 in range(start[c], start[c + 1]):
-            x0, y0, z0, r0 = sp[q0, 0], sp[q0, 1], sp[q0, 2], sp[q0, 3]
-            for k in range(m):
-                c2 = nb[k]
-                for q in range(max(start[c2], q0 + 1), start[c2 + 1]):
-                    dx = _wrap(sp[q, 0] - x0, g[0])
-                    dy = _wrap(sp[q, 1] - y0, g[1])
-                    dz = _wrap(sp[q, 2] - z0, g[2])
-                    s = r0 + sp[q, 3]
-                    d2 = dx * dx + dy * dy + dz * dz
-                    lim = s * (1.0 + max(best, width)) * (1.0 + 1e-9)
-                    if d2 >= lim * lim:
-                        continue
-                    x = math.sqrt(d2) / s - 1.0
-                    if x < best:
-                        best = x
-                    if nbins > 0 and 0.0 <= x < width:
-                        a = ss[q0]
-                        b = ss[q]
-                        if a > b:
-                            a, b = b, a
-                        hist[a, b, int(x / width * nbins)] += 1.0
+        own = b  # the cell's own rows after q0 reach up to here
+        nr = 0
+        for k in range(nf):
+            c2 = ((_wrapc(cx + fwd[k, 0], n0) * n1 + _wrapc(cy + fwd[k, 1], n1)) * n2
+                  + _wrapc(cz + fwd[k, 2], n2))
+            lo, hi = start[c2], start[c2 + 1]
+            if lo == hi:
+                continue
+            if lo == own:
+                own = hi
+            elif nr > 0 and lo == rhi[nr - 1]:
+                rhi[nr - 1] = hi
+            else:
+                rlo[nr], rhi[nr] = lo, hi
+                nr += 1
+        for q0 in range(a, b):
+            best = _near_range(sp, ss, q0, q0 + 1, own, g, best, width, nbins, hist)
+            for r in range(nr):
+                best = _near_range(sp, ss, q0, rlo[r], rhi[r], g, best, width, nbins, hist)
     return best
