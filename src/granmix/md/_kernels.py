@@ -262,8 +262,9 @@ def _scan_block(pv, cc, head, occ, nxt, i, t, g, ig, x0, x1, y0, y1, z0, z1, bes
     """Best (dt, partner) over the cells at offsets [x0, x1] x [y0, y1] x [z0, z1]
     from i's cell (i at time t) among the contacts earlier than ``best``.  From a
     cell away from the box faces (most cells) the neighbours are at fixed offsets
-    of the cell index; only on the faces is each one's coordinate wrapped (a
-    third of the instructions of the cell walk at packing 0.1, docs/md.md)."""
+    of the cell index, and only the occupied ones (bits of ``occ``) are walked;
+    only on the faces is each one's coordinate wrapped (a third of the
+    instructions of the cell walk at packing 0.1, docs/md.md)."""
     L0, L1, L2 = g[0], g[1], g[2]
     n1, n2 = ig[1], ig[2]
     u = np.uint64(i)  # >= 0: no wrap-around code
