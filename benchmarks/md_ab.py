@@ -14,7 +14,8 @@ Prints the ratio of the CPU times summed over the rounds (new speed over old),
 the median and range of the per-round ratios and the two rates:
 
     python benchmarks/md_ab.py /tmp/md-old/src/granmix/md/_kernels.py 10976 0.1 \\
-        [--coll 2] [--melt 30] [--rounds 30] [--ratio 1] [--new-trajectory]
+        [--coll 2] [--melt 30] [--rounds 30] [--ratio 1] [--alpha 1] [--white-noise]
+        [--new-trajectory]
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ import time
 
 import numpy as np
 
-from granmix import Mixture
+from granmix import Mixture, WhiteNoise
 from granmix.dsmc import _kernels as DK
 from granmix.md import _kernels as K
 from granmix.md import default_kicks
@@ -52,6 +53,8 @@ def main(argv=None):
     ap.add_argument("--melt", type=float, default=30.0, help="collisions per particle first")
     ap.add_argument("--rounds", type=int, default=30)
     ap.add_argument("--ratio", type=float, default=1.0, help="diameter ratio (binary)")
+    ap.add_argument("--alpha", type=float, default=1.0, help="restitution coefficient")
+    ap.add_argument("--white-noise", action="store_true", help="white-noise heating")
     ap.add_argument("--new-trajectory", action="store_true",
                     help="the change alters the trajectory: do not compare the end states")
     a = ap.parse_args(argv)
@@ -60,12 +63,13 @@ def main(argv=None):
     sys.modules[spec.name] = old  # importable by name: numba's cache reloads it so
     spec.loader.exec_module(old)
     if a.ratio == 1.0:
-        mix = Mixture.create([1.0], [1.0], [1.0], 1.0, dim=3, packing=a.packing)
+        mix = Mixture.create([1.0], [1.0], [1.0], a.alpha, dim=3, packing=a.packing)
     else:
-        mix = Mixture.create([1.0, a.ratio ** 3], [1.0, a.ratio], [1.0, 1.0], 1.0, dim=3,
+        mix = Mixture.create([1.0, a.ratio ** 3], [1.0, a.ratio], [1.0, 1.0], a.alpha, dim=3,
                              packing=a.packing)
     total = a.melt + a.coll * (a.rounds + 1)
-    rep = Replica(Config(mixture=mix, heating=None, particles=a.particles, collisions=total,
+    heating = WhiteNoise() if a.white_noise else None
+    rep = Replica(Config(mixture=mix, heating=heating, particles=a.particles, collisions=total,
                          burn_in=a.melt, step=a.coll, samples=total, seed=1, replica=0,
                          kicks=default_kicks(mix)))
     rep.fpar[0] = a.melt  # one step of melting, then steps of --coll
