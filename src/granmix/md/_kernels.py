@@ -205,10 +205,10 @@ def heapify(hk, hi, hpos, keys):
 
 # ------------------------------------------------------------- scanning
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _scan_cell(pv, head, nxt, i, c2, t, L0, L1, L2, best, bp):
+def _scan_cell(pv, head, nxt, i, skip, c2, t, L0, L1, L2, best, bp):
     j = head[np.uint64(c2)]
     while j >= 0:
-        if j != i:
+        if j != i and j != skip:
             dt = _pair_dt(pv, i, j, t, L0, L1, L2, best)
             if dt < best:
                 best = dt
@@ -258,9 +258,10 @@ def _occ_set(occ, c, on):
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _scan_block(pv, cc, head, occ, nxt, i, t, g, ig, x0, x1, y0, y1, z0, z1, best, bp):
+def _scan_block(pv, cc, head, occ, nxt, i, skip, t, g, ig, x0, x1, y0, y1, z0, z1, best, bp):
     """Best (dt, partner) over the cells at offsets [x0, x1] x [y0, y1] x [z0, z1]
-    from i's cell (i at time t) among the contacts earlier than ``best``.  From a
+    from i's cell (i at time t) among the contacts earlier than ``best``, the
+    particle ``skip`` left out (see _rescan; -1: none).  From a
     cell away from the box faces (most cells) the neighbours are at fixed offsets
     of the cell index, and only the occupied ones (bits of ``occ``) are walked;
     only on the faces is each one's coordinate wrapped (a third of the
@@ -280,7 +281,7 @@ def _scan_block(pv, cc, head, occ, nxt, i, t, g, ig, x0, x1, y0, y1, z0, z1, bes
                 while bits != 0:
                     q = np.int64(trailing_zeros(bits))
                     bits &= bits - np.uint64(1)
-                    best, bp = _scan_cell(pv, head, nxt, i, b + q, t, L0, L1, L2, best, bp)
+                    best, bp = _scan_cell(pv, head, nxt, i, skip, b + q, t, L0, L1, L2, best, bp)
         return best, bp
     n0 = ig[0]
     for ox in range(x0, x1 + 1):
@@ -293,14 +294,16 @@ def _scan_block(pv, cc, head, occ, nxt, i, t, g, ig, x0, x1, y0, y1, z0, z1, bes
             for oz in range(z0, z1 + 1):
                 z2 = cz + oz
                 z2 = z2 + n2 if z2 < 0 else (z2 - n2 if z2 >= n2 else z2)
-                best, bp = _scan_cell(pv, head, nxt, i, base + z2, t, L0, L1, L2, best, bp)
+                best, bp = _scan_cell(pv, head, nxt, i, skip, base + z2, t, L0, L1, L2, best, bp)
     return best, bp
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _full_scan(pv, cc, head, occ, nxt, i, t, g, ig):
-    """Best (dt, partner) over the 3^d neighbour cells of i (i at time t)."""
-    return _scan_block(pv, cc, head, occ, nxt, i, t, g, ig, -1, 1, -1, 1, ig[3], ig[4], INF, -1)
+def _full_scan(pv, cc, head, occ, nxt, i, skip, t, g, ig):
+    """Best (dt, partner) over the 3^d neighbour cells of i (i at time t), the
+    particle ``skip`` left out (-1: none)."""
+    return _scan_block(pv, cc, head, occ, nxt, i, skip, t, g, ig, -1, 1, -1, 1, ig[3], ig[4],
+                       INF, -1)
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
@@ -310,7 +313,8 @@ def _layer_scan(pv, cc, head, occ, nxt, i, t, g, ig, axis, up, best, bp):
     x0, x1 = (s, s) if axis == 0 else (-1, 1)
     y0, y1 = (s, s) if axis == 1 else (-1, 1)
     z0, z1 = (s, s) if axis == 2 else (ig[3], ig[4])
-    return _scan_block(pv, cc, head, occ, nxt, i, t, g, ig, x0, x1, y0, y1, z0, z1, best, bp)
+    return _scan_block(pv, cc, head, occ, nxt, i, -1, t, g, ig, x0, x1, y0, y1, z0, z1, best,
+                       bp)
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
@@ -403,7 +407,7 @@ def rebuild(pv, cell, cc, head, occ, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p
     keys = np.full(n, INF)
     heapify(hk, hi, hpos, keys)
     for i in range(n):
-        dtc, pc = _full_scan(pv, cc, head, occ, nxt, i, t, g, ig)
+        dtc, pc = _full_scan(pv, cc, head, occ, nxt, i, -1, t, g, ig)
         if pc >= 0:
             cand_cnt[i] = cnt[pc]
         _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, hk, hi,
@@ -442,17 +446,19 @@ def _move_cell(cell, head, nxt, prv, i, c2):
 # most CAP entries; one that would grow past SOFT gets a smaller skin, and so does a
 # shell that would reach a particle whose list is full.
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _scan_list(pv, nbr, nn, i, t, L0, L1, L2, best):
+def _scan_list(pv, nbr, nn, i, skip, t, L0, L1, L2, best):
     """Best (dt, partner) over i's neighbour list (i at time t) among the
-    contacts earlier than ``best``; partner -1 if none."""
+    contacts earlier than ``best``, the particle ``skip`` left out (-1: none);
+    partner -1 if none."""
     bp = -1
     u = np.uint64(i)  # >= 0: no wrap-around code
     for q in range(nn[u]):
         j = nbr[u, q]
-        dt = _pair_dt(pv, i, j, t, L0, L1, L2, best)
-        if dt < best:
-            best = dt
-            bp = j
+        if j != skip:
+            dt = _pair_dt(pv, i, j, t, L0, L1, L2, best)
+            if dt < best:
+                best = dt
+                bp = j
     return best, bp
 
 
@@ -483,11 +489,11 @@ def _shell_dt(pv, ctr, i):
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _schedule(i, t, pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, hk, hi, hpos, g):
+def _schedule(i, skip, t, pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, hk, hi, hpos, g):
     """Schedule i's earliest event (i at time t): a collision with a
-    neighbour, the shell exit or the next kick."""
+    neighbour (``skip`` left out, -1: none), the shell exit or the next kick."""
     dts = _shell_dt(pv, ctr, i)
-    dtc, pc = _scan_list(pv, nbr, nn, i, t, g[0], g[1], g[2], dts)
+    dtc, pc = _scan_list(pv, nbr, nn, i, skip, t, g[0], g[1], g[2], dts)
     tev = t + dtc
     p = SHELL if pc < 0 else pc
     if kick_t[i] < tev:
@@ -612,7 +618,7 @@ def reschedule(pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, hk, hi, hpos, clock,
         _advance(pv, i, t)
     heapify(hk, hi, hpos, np.full(n, INF))
     for i in range(n):
-        _schedule(i, t, pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, hk, hi, hpos, g)
+        _schedule(i, -1, t, pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, hk, hi, hpos, g)
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
@@ -799,13 +805,18 @@ def spatial_sort(pv, species, cnt, kick_t, tlast, cell, cc, head, occ, nxt, prv,
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _rescan(lists, i, t, pv, ctr, nbr, nn, cc, head, occ, nxt, cnt, ev_p, ev_cnt, cand_t, cand_p,
-            cand_cnt, kick_t, hk, hi, hpos, g, ig):
-    """Schedule i (at time t) afresh: from its neighbour list, or from its 3^d cells."""
+def _rescan(lists, i, skip, t, pv, ctr, nbr, nn, cc, head, occ, nxt, cnt, ev_p, ev_cnt, cand_t,
+            cand_p, cand_cnt, kick_t, hk, hi, hpos, g, ig):
+    """Schedule i (at time t) afresh: from its neighbour list, or from its 3^d cells.
+    ``skip``: the partner of the collision (or of the receding pair) that i has just
+    had, or -1: the two recede, so their pair is not tested again (as in
+    FSmallenburg/EDMD; the test would find no contact, unless the rounded normal
+    velocity of a grazing collision still approaches: then the next full rescan of
+    either finds the pair overlapping by rounding errors and collides it at once)."""
     if lists:
-        _schedule(i, t, pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, hk, hi, hpos, g)
+        _schedule(i, skip, t, pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, hk, hi, hpos, g)
         return
-    dtc, pc = _full_scan(pv, cc, head, occ, nxt, i, t, g, ig)
+    dtc, pc = _full_scan(pv, cc, head, occ, nxt, i, skip, t, g, ig)
     if pc >= 0:
         cand_cnt[np.uint64(i)] = cnt[np.uint64(pc)]
     _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, hk, hi, hpos, dtc, pc)
@@ -1059,9 +1070,11 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
                     _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t,
                             hk, hi, hpos, dtc, pc)
                     r0 = -1
+            rs = r1  # each of a colliding pair skips the other
             while r0 >= 0:
-                _rescan(lists, r0, t, pv, ctr, nbr, nn, cc, head, occ, nxt, cnt, ev_p, ev_cnt,
+                _rescan(lists, r0, rs, t, pv, ctr, nbr, nn, cc, head, occ, nxt, cnt, ev_p, ev_cnt,
                         cand_t, cand_p, cand_cnt, kick_t, hk, hi, hpos, g, ig)
+                rs = r0
                 r0 = r1
                 r1 = -1
             clock[0] = t
