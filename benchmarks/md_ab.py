@@ -35,7 +35,6 @@ from granmix.md import default_kicks
 from granmix.md._engine import Config, Replica
 
 
-
 def state_args(kernels) -> list[str]:
     """The names of the run_steps arguments of a kernel module that are taken
     from the replica: those of its ``_steps`` after ``lists_t`` and before the

@@ -218,14 +218,6 @@ def checkpoint_header(source) -> dict | None:
     return header if isinstance(header, dict) else None
 
 
-def occupancy(head: np.ndarray, words: int) -> np.ndarray:
-    """The occupancy bitset of the cell scans: bit c (of ``words`` 64-bit words,
-    little-endian) set where cell c's list is not empty (``head[c] >= 0``)."""
-    bits = np.zeros(64 * words, dtype=bool)
-    bits[:head.shape[0]] = head >= 0
-    return np.packbits(bits, bitorder="little").view("<u8")
-
-
 def old_format_message(where, header: dict) -> str:
     """Why an EDMD checkpoint of another format version is not resumed."""
     return (f"{where} is an EDMD checkpoint of format version {header.get('version')!r}, "
@@ -606,7 +598,7 @@ class Replica:
             raise ParameterError("checkpoint", old_format_message(where, header))
         _DSMCReplica.load_bytes(self, data, where)
         if not self.lists:
-            self.occ[:] = occupancy(self.head, self.occ.shape[0])
+            K.fill_occupancy(self.head, self.occ)
 
     @property
     def alpha(self) -> np.ndarray:

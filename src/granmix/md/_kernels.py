@@ -257,6 +257,16 @@ def _occ_set(occ, c, on):
         occ[w] &= ~bit
 
 
+@njit(cache=True, fastmath=FAST, error_model="numpy")
+def fill_occupancy(head, occ):
+    """The occupancy bits remade from the cell lists: bit c set where cell c's
+    list is not empty (after a rebuild, and when a checkpoint is loaded)."""
+    occ[:] = 0
+    for c in range(head.shape[0]):
+        if head[c] >= 0:
+            _occ_set(occ, c, True)
+
+
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _scan_block(pv, cc, head, occ, nxt, i, skip, t, g, ig, x0, x1, y0, y1, z0, z1, best, bp):
     """Best (dt, partner) over the cells at offsets [x0, x1] x [y0, y1] x [z0, z1]
@@ -391,19 +401,18 @@ def rebuild(pv, cell, cc, head, occ, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p
     t = clock[0]
     for c in range(head.shape[0]):
         head[c] = -1
-    occ[:] = 0
     for i in range(n):
         _advance(pv, i, t)
         for k in range(3):
             pv[i, k] = _into_box(pv[i, k], g[k])
         c = _cell_of(pv, i, g, ig, cc[i])
-        _occ_set(occ, c, True)
         cell[i] = c
         prv[i] = -1
         nxt[i] = head[c]
         if head[c] >= 0:
             prv[head[c]] = i
         head[c] = i
+    fill_occupancy(head, occ)
     keys = np.full(n, INF)
     heapify(hk, hi, hpos, keys)
     for i in range(n):
@@ -884,15 +893,14 @@ def _fetch_rows(pv, cc, head, i, ig):
 @njit(cache=True, fastmath=FAST, error_model="numpy")
 def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt,
            kick_t, tlast, cell, cc, head, occ, nxt, prv, hk, hi, hpos, rng, clock, counts, tally,
-           hist,
-           vir, mass, alpha, g, ig, fpar, ipar, zx, zr, n_steps, k0, rec_t, rec_T, rec_q, rec_vir,
-           rec_T0, rec_flow, rec_dens, rec_c):
+           hist, vir, mass, alpha, g, ig, fpar, ipar, zx, zr, n_steps, k0, rec_t, rec_T, rec_q,
+           rec_vir, rec_T0, rec_flow, rec_dens, rec_c):
     """Run ``n_steps`` steps of ``fpar[0]`` collisions per particle each.
 
     At each step's end: the species temperatures and q about the centre of
     mass, the collisional virial of the step and (from step ipar[9] on) the
-    homogeneity indices are recorded; then the heating's global action (white noise: centre-of-mass
-    velocity removed every ipar[3] steps; free cooling: velocities rescaled to
+    homogeneity indices are recorded; then the heating's global action (white
+    noise: centre-of-mass velocity removed every ipar[3] steps; free cooling: velocities rescaled to
     the target temperature once the mixture temperature fell below a
     quarter of it) with a full rebuild of the event calendar.  ``lists_t`` is
     an empty or a one-element tuple: its length, a constant of the compiled
