@@ -159,6 +159,25 @@ def test_a_disk_error_while_writing_is_one_line_and_leaves_no_file(capsys, tmp_p
     assert not [t for t in threading.enumerate() if t.name.startswith("granmix-")]
 
 
+def test_a_sync_asked_for_just_before_the_close_still_reports_its_error(tmp_path,
+                                                                         monkeypatch):
+    """The writer closes right after asking for a sync, before the sync thread has
+    woken (what a loaded machine made happen in the test above): the sync is still
+    made and its error raised (it was lost: the thread saw the close and returned)."""
+    import errno
+    import os
+
+    def fdatasync(fd):
+        raise OSError(errno.EIO, os.strerror(errno.EIO))
+
+    monkeypatch.setattr(os, "fdatasync", fdatasync)
+    with open(tmp_path / "f", "wb") as sink:
+        for _ in range(20):
+            with pytest.raises(OSError, match=os.strerror(errno.EIO)):
+                with ratio_table._Syncer(sink) as syncer:
+                    syncer.wrote(ratio_table.SYNC_BYTES)
+
+
 @pytest.mark.parametrize("data,code", [
     (b"mass2,alpha12\n2,0.8\n3,0.7\n", 0),
     (b"mass2,alpha12\n2,0.8\n3,abc\n", 2),   # refused while the solver loads

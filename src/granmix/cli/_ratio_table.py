@@ -891,6 +891,7 @@ class _Syncer:
             except (AttributeError, OSError, ValueError):  # io.UnsupportedOperation included
                 pass
         self._pending = 0
+        self._asked = 0  # syncs asked for by wrote()
         self._error = None
         self._due = threading.Event()
         self._closed = False
@@ -903,15 +904,20 @@ class _Syncer:
     def _run(self):
         import os
 
+        done = 0
         while True:
             self._due.wait()
             self._due.clear()
+            # a sync asked for before the writer closed is made even if the thread
+            # wakes only after the close (else a disk error could go unreported here)
+            if self._asked > done:
+                done = self._asked
+                try:
+                    os.fdatasync(self._fd)
+                except OSError as exc:
+                    self._error = exc
+                    return
             if self._closed:
-                return
-            try:
-                os.fdatasync(self._fd)
-            except OSError as exc:
-                self._error = exc
                 return
 
     def wrote(self, size):
@@ -921,6 +927,7 @@ class _Syncer:
         self._pending += size
         if self._fd is not None and self._pending >= SYNC_BYTES:
             self._pending = 0
+            self._asked += 1
             self._due.set()
 
     def __enter__(self):
