@@ -43,6 +43,20 @@ def state_args(kernels) -> list[str]:
     return names[1:names.index("zx")]
 
 
+def kernel_state(rep, kernels) -> list:
+    """Copies of the replica's arrays that a kernel module's run_steps takes;
+    for a kernel of the binary heap (before the event tree, checkpoint format
+    5) a heap of the same events, made by its own heapify."""
+    names = state_args(kernels)
+    have = {k: getattr(rep, k).copy() for k in names if hasattr(rep, k)}
+    if "hk" in names and "hk" not in have:
+        n = rep.pv.shape[0]
+        have["hk"], have["hi"] = np.empty(n), np.empty(n, dtype=np.int32)
+        have["hpos"] = np.empty(n, dtype=np.int32)
+        kernels.heapify(have["hk"], have["hi"], have["hpos"], rep.tk[n:].copy())
+    return [have[k] for k in names]
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("old", help="path of the previous _kernels.py")
@@ -77,8 +91,7 @@ def main(argv=None):
     rec = [r[:1].copy() for r in rep._rec]
     # each kernel gets the arrays it takes (a derived array the old one lacks is
     # made by the replica; the two kernels must agree on all others)
-    state = {name: [getattr(rep, k).copy() for k in state_args(mod)]
-             for name, mod in (("old", old), ("new", K))}
+    state = {name: kernel_state(rep, mod) for name, mod in (("old", old), ("new", K))}
     run = {"old": old.run_steps, "new": K.run_steps}
     k0 = int(round(a.melt / a.coll))
     step = {"old": k0, "new": k0}

@@ -249,8 +249,8 @@ def test_neighbour_lists_and_cell_scans_follow_the_same_trajectory(monkeypatch, 
         else:  # the cell run's start (the two number the lattice sites differently)
             rep.pv[:], rep.species[:], rep.kick_t[:] = start
             K.rebuild_lists(rep.pv, rep.ctr, rep.nbr, rep.nn, rep.cell, rep.head, rep.nxt,
-                            rep.prv, rep.cnt, rep.ev_p, rep.ev_cnt, rep.kick_t, rep.hk, rep.hi,
-                            rep.hpos, rep.clock, rep.g, rep.ig, rep.tally)
+                            rep.prv, rep.cnt, rep.ev_p, rep.ev_cnt, rep.kick_t, rep.tk, rep.tw,
+                            rep.clock, rep.g, rep.ig, rep.tally)
         rep.advance(rep.n_steps)
         v2 = np.sum(rep.pv[:, 3:6] ** 2, axis=1) * rep.mass[rep.species]
         out.append((rep.clock[0], np.sort(v2), int(rep.tally[K.T_COLL])))
@@ -309,40 +309,61 @@ def test_cell_occupancy_bits_follow_the_cell_lists(dim, phi, heating):
 
 
 @njit_kernel
-def _heap_change(hk, hi, hpos, who, new):
+def _tree_change(tk, tw, who, new):
     for q in range(who.shape[0]):
-        K._heap_set(hk, hi, hpos, who[q], new[q])
+        K._tree_set(tk, tw, who[q], new[q])
 
 
 @njit_kernel
-def _heap_drain(hk, hi, hpos, out):
+def _tree_drain(tk, tw, out, who):
     for q in range(out.shape[0]):
-        out[q] = hk[0]
-        K._heap_set(hk, hi, hpos, hi[0], np.inf)
+        out[q] = tk[1]
+        who[q] = tw[1]
+        K._tree_set(tk, tw, tw[1], np.inf)
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 4, 7, 8, 100, 1001])
-def test_event_heap_against_sorting(n):
-    """The indexed heap of the event calendar: after heapify and random key
-    changes (``_heap_set``, sifting up or down) every parent is at most its
-    children, ``hpos`` inverts ``hi``, and taking the root and raising its key
-    to infinity n times yields the keys in sorted order (numpy's sort)."""
+@pytest.mark.parametrize("ties", [False, True])
+def test_event_tree_against_sorting(n, ties):
+    """The tournament tree of the event calendar: after random changes of the
+    particles' times (``_tree_set``, which stops where a node is unchanged)
+    every node holds the earlier of its two children (the left one on a tie),
+    the tree is the one made afresh from the final times (so it depends on
+    them alone: a resumed run takes the same events in the same order), and
+    taking the root and raising its time to infinity yields the finite times
+    in sorted order (numpy's sort), each of their particles once.  With ties:
+    times drawn from four values and infinity."""
     rng = np.random.default_rng(n)
-    keys = rng.random(n)
-    hk = np.empty(n)
-    hi = np.empty(n, dtype=np.int32)
-    hpos = np.empty(n, dtype=np.int32)
-    K.heapify(hk, hi, hpos, keys.copy())
 
+    def draw(m):
+        if ties:
+            return np.array([0.1, 0.2, 0.3, 0.4, np.inf])[rng.integers(0, 5, m)]
+        return rng.random(m)
+
+    keys = draw(n)
+    tk = np.empty(2 * n)
+    tw = np.empty(2 * n, dtype=np.int32)
+    K.tree_fill(tk, tw, keys.copy())
     who = rng.integers(0, n, 5 * n)
-    new = rng.random(5 * n)
-    _heap_change(hk, hi, hpos, who, new)
+    new = draw(5 * n)
+    _tree_change(tk, tw, who, new)
     for w, v in zip(who, new):
         keys[w] = v
-    kids = np.arange(1, n)
-    assert np.all(hk[(kids - 1) // 2] <= hk[kids])
-    np.testing.assert_array_equal(hpos[hi], np.arange(n))
-    np.testing.assert_array_equal(hk, keys[hi])
-    out = np.empty(n)
-    _heap_drain(hk, hi, hpos, out)
-    np.testing.assert_array_equal(out, np.sort(keys))
+    np.testing.assert_array_equal(tk[n:], keys)
+    np.testing.assert_array_equal(tw[n:], np.arange(n))
+    nodes = np.arange(1, n)
+    right = tk[2 * nodes + 1] < tk[2 * nodes]
+    np.testing.assert_array_equal(tk[nodes], np.where(right, tk[2 * nodes + 1], tk[2 * nodes]))
+    np.testing.assert_array_equal(tw[nodes], np.where(right, tw[2 * nodes + 1], tw[2 * nodes]))
+    fresh_k, fresh_w = np.empty(2 * n), np.empty(2 * n, dtype=np.int32)
+    K.tree_fill(fresh_k, fresh_w, keys.copy())
+    np.testing.assert_array_equal(tk[1:], fresh_k[1:])
+    np.testing.assert_array_equal(tw[1:], fresh_w[1:])
+    finite = int(np.isfinite(keys).sum())
+    out = np.empty(finite)
+    order = np.empty(finite, dtype=np.int32)
+    _tree_drain(tk, tw, out, order)
+    np.testing.assert_array_equal(out, np.sort(keys)[:finite])
+    np.testing.assert_array_equal(np.sort(order), np.flatnonzero(np.isfinite(keys)))
+    np.testing.assert_array_equal(keys[order], out)
+    assert tk[1] == np.inf  # then no event is left

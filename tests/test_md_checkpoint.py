@@ -173,5 +173,7 @@ def test_checkpoint_of_an_older_format_is_refused_with_one_line():
     buf = io.BytesIO()
     np.savez(buf, header=np.array(json.dumps(header)), **arrays)
     fresh = Replica(_config())
-    with pytest.raises(ParameterError, match=r"format version 3, this granmix reads version 4"):
+    old, now = Replica.FORMAT_VERSION - 1, Replica.FORMAT_VERSION
+    with pytest.raises(ParameterError, match=f"format version {old}, this granmix reads version "
+                                             f"{now}"):
         fresh.load_bytes(buf.getvalue())

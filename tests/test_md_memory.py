@@ -193,10 +193,10 @@ def test_old_format_checkpoint_is_refused_in_one_line(tmp_path, capsys):
     simulate(MIX, WhiteNoise(), checkpoint=ckpt, **kw)
     old = _rewrite_header(ckpt.read_bytes(), version=FORMAT_VERSION - 1)
     ckpt.write_bytes(old)
-    with pytest.raises(ParameterError, match="^checkpoint: .*format version 3, this granmix "
-                                             "reads version 4"):
+    with pytest.raises(ParameterError, match=f"^checkpoint: .*format version {FORMAT_VERSION - 1}, "
+                                             f"this granmix reads version {FORMAT_VERSION}"):
         simulate(MIX, WhiteNoise(), checkpoint=ckpt, resume=True, **kw)
-    with pytest.raises(ParameterError, match="^checkpoint: .*format version 3"):
+    with pytest.raises(ParameterError, match=f"^checkpoint: .*format version {FORMAT_VERSION - 1}"):
         Replica(_config(particles=400)).load_bytes(old)
     assert ckpt.read_bytes() == old  # left untouched
     from granmix.cli import main

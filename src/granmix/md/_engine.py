@@ -33,9 +33,10 @@ __all__ = ["Config", "Replica", "check_config", "MD_HEATINGS", "heating_mode", "
            "enskog_chi", "lattice", "GR_BINS", "GR_WIDTH", "MAX_PACKING", "record_columns"]
 
 FORMAT = "granmix-md-checkpoint"
-#: 4: int32 indices and event counters, neighbour lists, and the records as
-#: online blocks and a thinned series (bounded memory); 3 and 2 are refused
-FORMAT_VERSION = 4
+#: 5: the event tree (a tournament tree instead of a binary heap); 4: int32
+#: indices and event counters, neighbour lists, and the records as online
+#: blocks and a thinned series (bounded memory); 4, 3 and 2 are refused
+FORMAT_VERSION = 5
 #: names of the heatings the engine simulates (besides None)
 MD_HEATINGS = md_heatings()
 #: kernel mode of each heating the engine simulates
@@ -221,7 +222,7 @@ def checkpoint_header(source) -> dict | None:
 def old_format_message(where, header: dict) -> str:
     """Why an EDMD checkpoint of another format version is not resumed."""
     return (f"{where} is an EDMD checkpoint of format version {header.get('version')!r}, "
-            f"this granmix reads version {FORMAT_VERSION} (bounded records); it cannot be "
+            f"this granmix reads version {FORMAT_VERSION} (an event tree); it cannot be "
             "resumed: start the run afresh (--force replaces the file)")
 
 
@@ -306,7 +307,7 @@ class Replica:
     #: names of the dynamic arrays saved in a checkpoint
     STATE = ("pv", "ctr", "nbr", "nn", "species", "cnt", "ev_p", "ev_cnt",
              "cand_t", "cand_p", "cand_cnt",
-             "kick_t", "tlast", "cell", "cc", "head", "nxt", "prv", "hk", "hi", "hpos", "rng",
+             "kick_t", "tlast", "cell", "cc", "head", "nxt", "prv", "tk", "tw", "rng",
              "clock", "counts", "tally", "hist", "vir", "blocks", "block_part", "block_meta",
              "series", "series_meta", "ghist", "gap", "counts_burn", "progress", "wall")
     # the DSMC engine's checkpoint code (format, digest, checks) serves both
@@ -450,22 +451,23 @@ class Replica:
         self.occ = np.zeros(0 if self.lists else self.ncells // 64 + 2, dtype=np.uint64)
         self.nxt = np.zeros(n, dtype=np.int32)
         self.prv = np.zeros(n, dtype=np.int32)
-        self.hk = np.zeros(n)
-        self.hi = np.zeros(n, dtype=np.int32)
-        self.hpos = np.zeros(n, dtype=np.int32)
+        # the event tree: node k's time and particle (nodes 1 to n - 1), the
+        # particles' own at n to 2n - 1
+        self.tk = np.zeros(2 * n)
+        self.tw = np.zeros(2 * n, dtype=np.int32)
         tmix = float(np.sum(counts * t0) / n)
         self.clock = np.array([0.0, tmix])
         self.tally = np.zeros(K.N_TALLY, dtype=np.int64)
         if self.lists:
             K.rebuild_lists(self.pv, self.ctr, self.nbr, self.nn, self.cell, self.head,
                             self.nxt, self.prv, self.cnt, self.ev_p, self.ev_cnt, self.kick_t,
-                            self.hk, self.hi, self.hpos, self.clock, self.g, self.ig,
+                            self.tk, self.tw, self.clock, self.g, self.ig,
                             self.tally)
             self._check_lists()
         else:
             K.rebuild(self.pv, self.cell, self.cc, self.head, self.occ, self.nxt, self.prv,
                       self.cnt, self.ev_p, self.ev_cnt, self.cand_t, self.cand_p, self.cand_cnt,
-                      self.kick_t, self.hk, self.hi, self.hpos, self.clock, self.g, self.ig)
+                      self.kick_t, self.tk, self.tw, self.clock, self.g, self.ig)
         self.counts = np.zeros((ns, ns), dtype=np.int64)
         self.hist = np.zeros((ns, HIST_BINS))
         self.vir = np.zeros(1)
@@ -517,7 +519,7 @@ class Replica:
             K.run_steps(self.pv, self.ctr, self.nbr, self.nn, self.species, self.cnt,
                         self.ev_p, self.ev_cnt, self.cand_t, self.cand_p, self.cand_cnt,
                         self.kick_t, self.tlast, self.cell, self.cc, self.head, self.occ, self.nxt,
-                        self.prv, self.hk, self.hi, self.hpos, self.rng,
+                        self.prv, self.tk, self.tw, self.rng,
                         self.clock, self.counts, self.tally, self.hist, self.vir, self.mass,
                         self.alpha, self.g, self.ig, self.fpar, self.ipar, DK.ZIG_X, DK.ZIG_R,
                         k, k0, *rec)

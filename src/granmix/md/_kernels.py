@@ -6,7 +6,7 @@ t_i (positions are advanced lazily, only when the particle takes part in an
 event).  In 2D the z components are 0 and the box has one cell along z, so
 one piece of code serves d = 2 and 3.
 
-Events (one per particle, in an indexed binary min-heap keyed by time):
+Events (one per particle, in a tournament tree keyed by time, see below):
 
 * ``ev_p[i] >= 0``: collision with particle ev_p[i], valid while that
   particle's event counter still equals ``ev_cnt[i]`` (lazy invalidation:
@@ -52,6 +52,8 @@ SHELL = -20
 CAP = 28
 SOFT = CAP - 2
 INF = np.inf
+#: levels of the event tree searched for the next event's particle (prefetch)
+LOOK = 5
 
 # modes
 MODE_NONE = 0
@@ -133,74 +135,48 @@ def _pair_dt(pv, i, j, t, L0, L1, L2, best):
     return dt
 
 
-# ------------------------------------------------------------------ heap
-# indices cast to unsigned where they are >= 0: numba then writes no
-# wrap-around code for negative ones (measured faster, docs/md.md)
+# --------------------------------------------------------- event tree
+# A tournament (winner) tree over the particles' next events: for n particles,
+# node k (1 <= k < n) holds the earlier of its children 2k and 2k + 1 (the
+# left one on a tie): its time tk[k] and particle tw[k]; particle i is the leaf
+# n + i.  The root, node 1, is the earliest event.  Changing one time walks
+# its leaf's path to the root, at every level the same select without a
+# branch (a binary heap's sift chose a child by a branch that the machine
+# mispredicts half the time, docs/md.md, Speed).  The tree is a function of
+# the leaves' times alone.
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _heap_put(hk, hi, hpos, k, key, it):
-    """The entry (time ``key``, particle ``it``) at heap slot k."""
-    hk[np.uint64(k)] = key
-    hi[np.uint64(k)] = it
-    hpos[np.uint64(it)] = k
-
-
-@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _sift_up(hk, hi, hpos, k):
-    key = hk[np.uint64(k)]
-    it = hi[np.uint64(k)]
-    while k > 0:
-        p = (k - 1) >> 1
-        if hk[np.uint64(p)] <= key:
-            break
-        _heap_put(hk, hi, hpos, k, hk[np.uint64(p)], hi[np.uint64(p)])
-        k = p
-    _heap_put(hk, hi, hpos, k, key, it)
-
-
-@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _sift_down(hk, hi, hpos, k):
-    n = hk.shape[0]
-    key = hk[np.uint64(k)]
-    it = hi[np.uint64(k)]
-    # nodes with two children first (no test for the second child), then at
-    # most one node with one
-    last = n - 2  # a node k has two children while 2 k + 2 <= n - 1
-    while 2 * k + 1 <= last:
-        c = 2 * k + 1
-        if hk[np.uint64(c + 1)] < hk[np.uint64(c)]:
-            c += 1
-        if hk[np.uint64(c)] >= key:
-            _heap_put(hk, hi, hpos, k, key, it)
-            return
-        _heap_put(hk, hi, hpos, k, hk[np.uint64(c)], hi[np.uint64(c)])
-        k = c
-    c = 2 * k + 1
-    if c < n and hk[np.uint64(c)] < key:
-        _heap_put(hk, hi, hpos, k, hk[np.uint64(c)], hi[np.uint64(c)])
-        k = c
-    _heap_put(hk, hi, hpos, k, key, it)
-
-
-@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _heap_set(hk, hi, hpos, i, key):
-    k = hpos[np.uint64(i)]
-    old = hk[np.uint64(k)]
-    hk[np.uint64(k)] = key
-    if key < old:
-        _sift_up(hk, hi, hpos, k)
-    else:
-        _sift_down(hk, hi, hpos, k)
+def _tree_set(tk, tw, i, key):
+    """Particle i's next event at time ``key``."""
+    n = tw.shape[0] >> 1
+    k = np.uint64(n + i)  # >= 0: no wrap-around code
+    tk[k] = key
+    k >>= np.uint64(1)
+    while k != 0:
+        c = k << np.uint64(1)
+        a0 = tk[c]
+        a1 = tk[c + np.uint64(1)]
+        right = a1 < a0
+        c = c + np.uint64(1) if right else c
+        a = a1 if right else a0
+        w = tw[c]
+        if a == tk[k] and w == tw[k]:
+            return  # the node is unchanged, and so are those above it
+        tk[k] = a
+        tw[k] = w
+        k >>= np.uint64(1)
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
-def heapify(hk, hi, hpos, keys):
+def tree_fill(tk, tw, keys):
+    """The event tree of the times ``keys`` (one per particle)."""
     n = keys.shape[0]
     for i in range(n):
-        hk[i] = keys[i]
-        hi[i] = i
-        hpos[i] = i
-    for k in range(n // 2 - 1, -1, -1):
-        _sift_down(hk, hi, hpos, k)
+        tk[n + i] = keys[i]
+        tw[n + i] = i
+    for k in range(n - 1, 0, -1):
+        c = 2 * k + 1 if tk[2 * k + 1] < tk[2 * k] else 2 * k
+        tk[k] = tk[c]
+        tw[k] = tw[c]
 
 
 # ------------------------------------------------------------- scanning
@@ -348,7 +324,7 @@ def _cross_dt(pv, i, cc, g):
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, hk, hi, hpos,
+def _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, tk, tw,
             dtc, pc):
     """Store the collision candidate and schedule i's earliest event."""
     u = np.uint64(i)  # indices >= 0: no wrap-around code
@@ -366,7 +342,7 @@ def _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, hk, 
     ev_p[u] = p
     if p >= 0:
         ev_cnt[u] = cnt[np.uint64(p)]
-    _heap_set(hk, hi, hpos, i, tev)
+    _tree_set(tk, tw, i, tev)
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
@@ -394,7 +370,7 @@ def _cell_of(pv, i, g, ig, c):
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
 def rebuild(pv, cell, cc, head, occ, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt, kick_t,
-            hk, hi, hpos, clock, g, ig):
+            tk, tw, clock, g, ig):
     """Bring every particle to the clock's time, wrap positions into the box,
     rebuild the cell lists and schedule every particle afresh."""
     n = pv.shape[0]
@@ -413,14 +389,12 @@ def rebuild(pv, cell, cc, head, occ, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p
             prv[head[c]] = i
         head[c] = i
     fill_occupancy(head, occ)
-    keys = np.full(n, INF)
-    heapify(hk, hi, hpos, keys)
+    tree_fill(tk, tw, np.full(n, INF))
     for i in range(n):
         dtc, pc = _full_scan(pv, cc, head, occ, nxt, i, -1, t, g, ig)
         if pc >= 0:
             cand_cnt[i] = cnt[pc]
-        _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, hk, hi,
-                hpos, dtc, pc)
+        _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, tk, tw, dtc, pc)
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
@@ -498,7 +472,7 @@ def _shell_dt(pv, ctr, i):
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _schedule(i, skip, t, pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, hk, hi, hpos, g):
+def _schedule(i, skip, t, pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, tk, tw, g):
     """Schedule i's earliest event (i at time t): a collision with a
     neighbour (``skip`` left out, -1: none), the shell exit or the next kick."""
     dts = _shell_dt(pv, ctr, i)
@@ -511,7 +485,7 @@ def _schedule(i, skip, t, pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, hk, hi, h
     ev_p[i] = p
     if p >= 0:
         ev_cnt[i] = cnt[p]
-    _heap_set(hk, hi, hpos, i, tev)
+    _tree_set(tk, tw, i, tev)
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
@@ -618,21 +592,20 @@ def _reshell(i, pv, ctr, nbr, nn, cell, head, nxt, prv, g, ig, sj, sd, tally):
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
-def reschedule(pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, hk, hi, hpos, clock, g, tally):
+def reschedule(pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, tk, tw, clock, g, tally):
     """Bring every particle to the clock's time and schedule each afresh
     (the shells and lists stay)."""
     n = pv.shape[0]
     t = clock[0]
     for i in range(n):
         _advance(pv, i, t)
-    heapify(hk, hi, hpos, np.full(n, INF))
+    tree_fill(tk, tw, np.full(n, INF))
     for i in range(n):
-        _schedule(i, -1, t, pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, hk, hi, hpos, g)
+        _schedule(i, -1, t, pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, tk, tw, g)
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
-def rebuild_lists(pv, ctr, nbr, nn, cell, head, nxt, prv, cnt, ev_p, ev_cnt, kick_t, hk, hi,
-                  hpos, clock, g, ig, tally):
+def rebuild_lists(pv, ctr, nbr, nn, cell, head, nxt, prv, cnt, ev_p, ev_cnt, kick_t, tk, tw, clock, g, ig, tally):
     """Bring every particle to the clock's time, give each a fresh shell at
     its position (cells and neighbour lists built from nothing) and schedule
     every particle afresh."""
@@ -659,7 +632,7 @@ def rebuild_lists(pv, ctr, nbr, nn, cell, head, nxt, prv, cnt, ev_p, ev_cnt, kic
     sd = np.empty(n)
     for i in range(n):
         _reshell(i, pv, ctr, nbr, nn, cell, head, nxt, prv, g, ig, sj, sd, tally)
-    reschedule(pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, hk, hi, hpos, clock, g, tally)
+    reschedule(pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, tk, tw, clock, g, tally)
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
@@ -682,7 +655,7 @@ def _cell_order(cell, nc):
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
 def spatial_sort_lists(pv, ctr, nbr, nn, species, cnt, kick_t, tlast, cell, head, nxt, prv,
-                       ev_p, ev_cnt, hk, hi, hpos, clock, g, tally):
+                       ev_p, ev_cnt, tk, tw, clock, g, tally):
     """Renumber the particles in the order of their cells (a counting sort on
     the cell index, so that neighbours in space are near in memory; shells
     and lists move with the particles), then reschedule every particle at
@@ -713,7 +686,7 @@ def spatial_sort_lists(pv, ctr, nbr, nn, species, cnt, kick_t, tlast, cell, head
         if head[c] >= 0:
             prv[head[c]] = i
         head[c] = i
-    reschedule(pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, hk, hi, hpos, clock, g, tally)
+    reschedule(pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, tk, tw, clock, g, tally)
 
 
 # ------------------------------------------------------------- sampling
@@ -799,7 +772,7 @@ def _coarse(pv, t, g, dim, m, mass, species, temp_mix):
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
 def spatial_sort(pv, species, cnt, kick_t, tlast, cell, cc, head, occ, nxt, prv, ev_p, ev_cnt,
-                 cand_t, cand_p, cand_cnt, hk, hi, hpos, clock, g, ig):
+                 cand_t, cand_p, cand_cnt, tk, tw, clock, g, ig):
     """Renumber the particles in the order of their cells (a counting sort on
     the cell index, so that neighbours in space are near in memory), then
     rebuild the cell lists and the calendar at the clock's time."""
@@ -810,12 +783,12 @@ def spatial_sort(pv, species, cnt, kick_t, tlast, cell, cc, head, occ, nxt, prv,
     kick_t[:] = kick_t[perm]
     tlast[:] = tlast[perm]
     rebuild(pv, cell, cc, head, occ, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt,
-            kick_t, hk, hi, hpos, clock, g, ig)
+            kick_t, tk, tw, clock, g, ig)
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _rescan(lists, i, skip, t, pv, ctr, nbr, nn, cc, head, occ, nxt, cnt, ev_p, ev_cnt, cand_t,
-            cand_p, cand_cnt, kick_t, hk, hi, hpos, g, ig):
+            cand_p, cand_cnt, kick_t, tk, tw, g, ig):
     """Schedule i (at time t) afresh: from its neighbour list, or from its 3^d cells.
     ``skip``: the partner of the collision (or of the receding pair) that i has just
     had, or -1: the two recede, so their pair is not tested again (as in
@@ -823,30 +796,43 @@ def _rescan(lists, i, skip, t, pv, ctr, nbr, nn, cc, head, occ, nxt, cnt, ev_p, 
     velocity of a grazing collision still approaches: then the next full rescan of
     either finds the pair overlapping by rounding errors and collides it at once)."""
     if lists:
-        _schedule(i, skip, t, pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, hk, hi, hpos, g)
+        _schedule(i, skip, t, pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, tk, tw, g)
         return
     dtc, pc = _full_scan(pv, cc, head, occ, nxt, i, skip, t, g, ig)
     if pc >= 0:
         cand_cnt[np.uint64(i)] = cnt[np.uint64(pc)]
-    _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, hk, hi, hpos, dtc, pc)
+    _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, tk, tw, dtc, pc)
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _look_ahead(lists, pv, nbr, cc, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt, kick_t, hk,
-                hi, hpos):
+def _look_ahead(lists, pv, nbr, cc, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt, kick_t, tk,
+                tw):
     """Start fetching the data of the particle of the next event into the cache
-    while this one runs: the next event is most likely the earlier child of the
-    root (prefetches only: no effect on results)."""
-    if hk.shape[0] < 3:
-        return
-    k = 1 if hk[1] <= hk[2] else 2
-    u = np.uint64(hi[k])
+    while this one runs: the next event is most likely the earliest of the
+    subtrees that the root's winner beat in the top LOOK levels of the event
+    tree (the next event is there with probability 1 - 2^-LOOK; prefetches
+    only: no effect on results)."""
+    n = tw.shape[0] >> 1
+    w = tw[1]
+    k = 1
+    best = INF
+    u = np.uint64(w)
+    for _ in range(LOOK):
+        if k >= n:
+            break
+        c = 2 * k
+        on = tw[np.uint64(c)] == w  # the winner's side
+        sib = c + 1 if on else c
+        k = c if on else c + 1
+        if tk[np.uint64(sib)] < best:
+            best = tk[np.uint64(sib)]
+            u = np.uint64(tw[np.uint64(sib)])
     _prefetch(pv, u, 0)
     _prefetch(pv, u, 7)
     _prefetch1(ev_p, u)
     _prefetch1(ev_cnt, u)
     _prefetch1(cnt, u)
-    _prefetch1(hpos, u)
+    _prefetch1(tk, np.uint64(n) + u)
     _prefetch1(kick_t, u)
     if lists:
         _prefetch(nbr, u, 0)
@@ -892,7 +878,7 @@ def _fetch_rows(pv, cc, head, i, ig):
 # ------------------------------------------------------------- main loop
 @njit(cache=True, fastmath=FAST, error_model="numpy")
 def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt,
-           kick_t, tlast, cell, cc, head, occ, nxt, prv, hk, hi, hpos, rng, clock, counts, tally,
+           kick_t, tlast, cell, cc, head, occ, nxt, prv, tk, tw, rng, clock, counts, tally,
            hist, vir, mass, alpha, g, ig, fpar, ipar, zx, zr, n_steps, k0, rec_t, rec_T, rec_q,
            rec_vir, rec_T0, rec_flow, rec_dens, rec_c):
     """Run ``n_steps`` steps of ``fpar[0]`` collisions per particle each.
@@ -946,15 +932,15 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
         target = np.int64(math.floor((kstep + 1) * step * n * 0.5 + 0.5))
         vir[0] = 0.0
         while tally[T_COLL] < target:
-            i = hi[0]
+            i = tw[1]
             iu = np.uint64(i)  # indices >= 0: no wrap-around code
-            t = hk[0]
+            t = tk[1]
             if t == INF:
                 break
             tally[T_EVENTS] += 1
             if fetch:
                 _look_ahead(lists, pv, nbr, cc, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt,
-                            kick_t, hk, hi, hpos)
+                            kick_t, tk, tw)
                 if not lists:
                     _fetch_cells(cc, head, i, ig)
                     if rows:
@@ -1076,26 +1062,26 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
                     if pc >= 0:
                         cand_cnt[iu] = cnt[np.uint64(pc)]
                     _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t,
-                            hk, hi, hpos, dtc, pc)
+                            tk, tw, dtc, pc)
                     r0 = -1
             rs = r1  # each of a colliding pair skips the other
             while r0 >= 0:
                 _rescan(lists, r0, rs, t, pv, ctr, nbr, nn, cc, head, occ, nxt, cnt, ev_p, ev_cnt,
-                        cand_t, cand_p, cand_cnt, kick_t, hk, hi, hpos, g, ig)
+                        cand_t, cand_p, cand_cnt, kick_t, tk, tw, g, ig)
                 rs = r0
                 r0 = r1
                 r1 = -1
             clock[0] = t
             if fetch and not lists:
                 # the next event's particle is the root now: its cell heads
-                k_next = hi[0]
+                k_next = tw[1]
                 _fetch_cells(cc, head, k_next, ig)
                 q = ev_p[np.uint64(k_next)]
                 if q >= 0:
                     _prefetch(cc, np.uint64(q), 0)
             elif fetch:
                 # the next event's partner's neighbour list
-                k_next = hi[0]
+                k_next = tw[1]
                 q = ev_p[np.uint64(k_next)]
                 if q >= 0:
                     _prefetch(nbr, np.uint64(q), 0)
@@ -1104,11 +1090,11 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
                 tally[T_SORT] += 1
                 if lists:
                     spatial_sort_lists(pv, ctr, nbr, nn, species, cnt, kick_t, tlast, cell,
-                                       head, nxt, prv, ev_p, ev_cnt, hk, hi, hpos, clock, g,
+                                       head, nxt, prv, ev_p, ev_cnt, tk, tw, clock, g,
                                        tally)
                 else:
                     spatial_sort(pv, species, cnt, kick_t, tlast, cell, cc, head, occ, nxt, prv,
-                                 ev_p, ev_cnt, cand_t, cand_p, cand_cnt, hk, hi, hpos, clock,
+                                 ev_p, ev_cnt, cand_t, cand_p, cand_cnt, tk, tw, clock,
                                  g, ig)
         # ---- end of step: record
         t = clock[0]
@@ -1161,11 +1147,11 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
             rng[0], rng[1], rng[2], rng[3] = s0, s1, s2, s3
             tally[T_REBUILD] += 1
             if lists:  # the shells stay; only the events change
-                reschedule(pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, hk, hi, hpos, clock, g,
+                reschedule(pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, tk, tw, clock, g,
                            tally)
             else:
                 rebuild(pv, cell, cc, head, occ, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p,
-                        cand_cnt, kick_t, hk, hi, hpos, clock, g, ig)
+                        cand_cnt, kick_t, tk, tw, clock, g, ig)
     rng[0], rng[1], rng[2], rng[3] = s0, s1, s2, s3
 
 
