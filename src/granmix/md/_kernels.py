@@ -145,12 +145,25 @@ def _pair_dt(pv, i, j, t, L0, L1, L2, best):
 # mispredicts half the time, docs/md.md, Speed).  The tree is a function of
 # the leaves' times alone.
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _tree_set(tk, tw, i, key):
-    """Particle i's next event at time ``key``."""
+def _tree_set(tk, tw, i, key, top):
+    """Particle i's next event at time ``key``.  ``top``: i is the root's
+    particle, the winner of every node on its path, which all change (no test
+    for an unchanged node)."""
     n = tw.shape[0] >> 1
     k = np.uint64(n + i)  # >= 0: no wrap-around code
     tk[k] = key
     k >>= np.uint64(1)
+    if top:
+        while k != 0:
+            c = k << np.uint64(1)
+            a0 = tk[c]
+            a1 = tk[c + np.uint64(1)]
+            right = a1 < a0
+            c = c + np.uint64(1) if right else c
+            tk[k] = a1 if right else a0
+            tw[k] = tw[c]
+            k >>= np.uint64(1)
+        return
     while k != 0:
         c = k << np.uint64(1)
         a0 = tk[c]
@@ -325,7 +338,7 @@ def _cross_dt(pv, i, cc, g):
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, tk, tw,
-            dtc, pc):
+            dtc, pc, top=False):
     """Store the collision candidate and schedule i's earliest event."""
     u = np.uint64(i)  # indices >= 0: no wrap-around code
     cand_t[u] = t + dtc
@@ -342,7 +355,7 @@ def _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, tk, 
     ev_p[u] = p
     if p >= 0:
         ev_cnt[u] = cnt[np.uint64(p)]
-    _tree_set(tk, tw, i, tev)
+    _tree_set(tk, tw, i, tev, top)
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
@@ -485,7 +498,7 @@ def _schedule(i, skip, t, pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, tk, tw, g
     ev_p[i] = p
     if p >= 0:
         ev_cnt[i] = cnt[p]
-    _tree_set(tk, tw, i, tev)
+    _tree_set(tk, tw, i, tev, False)
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
@@ -788,7 +801,7 @@ def spatial_sort(pv, species, cnt, kick_t, tlast, cell, cc, head, occ, nxt, prv,
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _rescan(lists, i, skip, t, pv, ctr, nbr, nn, cc, head, occ, nxt, cnt, ev_p, ev_cnt, cand_t,
-            cand_p, cand_cnt, kick_t, tk, tw, g, ig):
+            cand_p, cand_cnt, kick_t, tk, tw, g, ig, top=False):
     """Schedule i (at time t) afresh: from its neighbour list, or from its 3^d cells.
     ``skip``: the partner of the collision (or of the receding pair) that i has just
     had, or -1: the two recede, so their pair is not tested again (as in
@@ -801,7 +814,8 @@ def _rescan(lists, i, skip, t, pv, ctr, nbr, nn, cc, head, occ, nxt, cnt, ev_p, 
     dtc, pc = _full_scan(pv, cc, head, occ, nxt, i, skip, t, g, ig)
     if pc >= 0:
         cand_cnt[np.uint64(i)] = cnt[np.uint64(pc)]
-    _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, tk, tw, dtc, pc)
+    _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, tk, tw, dtc, pc,
+            top)
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
@@ -1062,12 +1076,12 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
                     if pc >= 0:
                         cand_cnt[iu] = cnt[np.uint64(pc)]
                     _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t,
-                            tk, tw, dtc, pc)
+                            tk, tw, dtc, pc, True)
                     r0 = -1
             rs = r1  # each of a colliding pair skips the other
             while r0 >= 0:
                 _rescan(lists, r0, rs, t, pv, ctr, nbr, nn, cc, head, occ, nxt, cnt, ev_p, ev_cnt,
-                        cand_t, cand_p, cand_cnt, kick_t, tk, tw, g, ig)
+                        cand_t, cand_p, cand_cnt, kick_t, tk, tw, g, ig, r0 == i)
                 rs = r0
                 r0 = r1
                 r1 = -1
