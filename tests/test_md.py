@@ -311,7 +311,7 @@ def test_cell_occupancy_bits_follow_the_cell_lists(dim, phi, heating):
 @njit_kernel
 def _tree_change(tk, tw, who, new):
     for q in range(who.shape[0]):
-        K._tree_set(tk, tw, who[q], new[q])
+        K._tree_set(tk, tw, who[q], new[q], False)
 
 
 @njit_kernel
@@ -319,15 +319,15 @@ def _tree_drain(tk, tw, out, who):
     for q in range(out.shape[0]):
         out[q] = tk[1]
         who[q] = tw[1]
-        K._tree_set(tk, tw, tw[1], np.inf)
+        K._tree_set(tk, tw, tw[1], np.inf, True)  # the root's particle
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 4, 7, 8, 100, 1001])
 @pytest.mark.parametrize("ties", [False, True])
 def test_event_tree_against_sorting(n, ties):
     """The tournament tree of the event calendar: after random changes of the
-    particles' times (``_tree_set``, which stops where a node is unchanged)
-    every node holds the earlier of its two children (the left one on a tie),
+    particles' times (``_tree_set``, which stops where a node is unchanged;
+    draining, it walks the root's particle's whole path) every node holds the earlier of its two children (the left one on a tie),
     the tree is the one made afresh from the final times (so it depends on
     them alone: a resumed run takes the same events in the same order), and
     taking the root and raising its time to infinity yields the finite times
