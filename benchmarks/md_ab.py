@@ -44,16 +44,23 @@ def state_args(kernels) -> list[str]:
 
 
 def kernel_state(rep, kernels) -> list:
-    """Copies of the replica's arrays that a kernel module's run_steps takes;
-    for a kernel of the binary heap (before the event tree, checkpoint format
-    5) a heap of the same events, made by its own heapify."""
+    """Copies of the replica's arrays that a kernel module's run_steps takes,
+    the event calendar made afresh from the particles' event times by the
+    kernel's own code (its 4-ary tree, or the binary tree or binary heap of
+    earlier kernels: the calendar then holds the same events)."""
     names = state_args(kernels)
     have = {k: getattr(rep, k).copy() for k in names if hasattr(rep, k)}
-    if "hk" in names and "hk" not in have:
-        n = rep.pv.shape[0]
+    n = rep.pv.shape[0]
+    leaf0 = rep.tk.shape[0] // 4 + 2  # the installed kernel's 4-ary tree
+    times = rep.tk[leaf0:leaf0 + n].copy()
+    if "hk" in names:  # a binary heap (checkpoint format 4)
         have["hk"], have["hi"] = np.empty(n), np.empty(n, dtype=np.int32)
         have["hpos"] = np.empty(n, dtype=np.int32)
-        kernels.heapify(have["hk"], have["hi"], have["hpos"], rep.tk[n:].copy())
+        kernels.heapify(have["hk"], have["hi"], have["hpos"], times)
+    else:
+        size = kernels.tree_size(n) if hasattr(kernels, "tree_size") else 2 * n  # binary
+        have["tk"], have["tw"] = np.empty(size), np.empty(size, dtype=np.int32)
+        kernels.tree_fill(have["tk"], have["tw"], times)
     return [have[k] for k in names]
 
 

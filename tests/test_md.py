@@ -317,22 +317,24 @@ def _tree_change(tk, tw, who, new):
 @njit_kernel
 def _tree_drain(tk, tw, out, who):
     for q in range(out.shape[0]):
-        out[q] = tk[1]
-        who[q] = tw[1]
-        K._tree_set(tk, tw, tw[1], np.inf, True)  # the root's particle
+        out[q] = tk[K.ROOT]
+        who[q] = tw[K.ROOT]
+        K._tree_set(tk, tw, tw[K.ROOT], np.inf, True)  # the root's particle
 
 
-@pytest.mark.parametrize("n", [1, 2, 3, 4, 7, 8, 100, 1001])
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 7, 8, 100, 1001])
 @pytest.mark.parametrize("ties", [False, True])
 def test_event_tree_against_sorting(n, ties):
-    """The tournament tree of the event calendar: after random changes of the
-    particles' times (``_tree_set``, which stops where a node is unchanged;
-    draining, it walks the root's particle's whole path) every node holds the earlier of its two children (the left one on a tie),
-    the tree is the one made afresh from the final times (so it depends on
-    them alone: a resumed run takes the same events in the same order), and
-    taking the root and raising its time to infinity yields the finite times
-    in sorted order (numpy's sort), each of their particles once.  With ties:
-    times drawn from four values and infinity."""
+    """The 4-ary tournament tree of the event calendar: after random changes
+    of the particles' times (``_tree_set``, which stops where a slot is
+    unchanged; draining, it walks the root's particle's whole path) every
+    inner slot holds the earliest of its four children (the first on a tie,
+    numpy's argmin), the leaves after the particles' are empty, the tree is
+    the one made afresh from the final times (so it depends on them alone: a
+    resumed run takes the same events in the same order), and taking the root
+    and raising its time to infinity yields the finite times in sorted order
+    (numpy's sort), each of their particles once.  With ties: times drawn
+    from four values and infinity."""
     rng = np.random.default_rng(n)
 
     def draw(m):
@@ -341,24 +343,30 @@ def test_event_tree_against_sorting(n, ties):
         return rng.random(m)
 
     keys = draw(n)
-    tk = np.empty(2 * n)
-    tw = np.empty(2 * n, dtype=np.int32)
+    size = K.tree_size(n)
+    m = size // 4 - 1  # inner slots
+    assert 3 * m + 1 >= n > 3 * m - 2 and size <= 4 * (n + 1) / 3 + 4  # at most two empty leaves
+    tk = np.empty(size)
+    tw = np.empty(size, dtype=np.int32)
     K.tree_fill(tk, tw, keys.copy())
     who = rng.integers(0, n, 5 * n)
     new = draw(5 * n)
     _tree_change(tk, tw, who, new)
     for w, v in zip(who, new):
         keys[w] = v
-    np.testing.assert_array_equal(tk[n:], keys)
-    np.testing.assert_array_equal(tw[n:], np.arange(n))
-    nodes = np.arange(1, n)
-    right = tk[2 * nodes + 1] < tk[2 * nodes]
-    np.testing.assert_array_equal(tk[nodes], np.where(right, tk[2 * nodes + 1], tk[2 * nodes]))
-    np.testing.assert_array_equal(tw[nodes], np.where(right, tw[2 * nodes + 1], tw[2 * nodes]))
-    fresh_k, fresh_w = np.empty(2 * n), np.empty(2 * n, dtype=np.int32)
+    leaf0 = m + 3
+    np.testing.assert_array_equal(tk[leaf0:leaf0 + n], keys)
+    np.testing.assert_array_equal(tw[leaf0:leaf0 + n], np.arange(n))
+    assert np.all(tk[leaf0 + n:] == np.inf)
+    inner = np.arange(K.ROOT, leaf0)
+    kids = 4 * (inner - 2)[:, None] + np.arange(4)
+    first = np.argmin(tk[kids], axis=1)
+    np.testing.assert_array_equal(tk[inner], tk[kids].min(axis=1))
+    np.testing.assert_array_equal(tw[inner], tw[kids[np.arange(m), first]])
+    fresh_k, fresh_w = np.empty(size), np.empty(size, dtype=np.int32)
     K.tree_fill(fresh_k, fresh_w, keys.copy())
-    np.testing.assert_array_equal(tk[1:], fresh_k[1:])
-    np.testing.assert_array_equal(tw[1:], fresh_w[1:])
+    np.testing.assert_array_equal(tk[K.ROOT:], fresh_k[K.ROOT:])
+    np.testing.assert_array_equal(tw[K.ROOT:], fresh_w[K.ROOT:])
     finite = int(np.isfinite(keys).sum())
     out = np.empty(finite)
     order = np.empty(finite, dtype=np.int32)
@@ -366,4 +374,4 @@ def test_event_tree_against_sorting(n, ties):
     np.testing.assert_array_equal(out, np.sort(keys)[:finite])
     np.testing.assert_array_equal(np.sort(order), np.flatnonzero(np.isfinite(keys)))
     np.testing.assert_array_equal(keys[order], out)
-    assert tk[1] == np.inf  # then no event is left
+    assert tk[K.ROOT] == np.inf  # then no event is left

@@ -33,7 +33,7 @@ __all__ = ["Config", "Replica", "check_config", "MD_HEATINGS", "heating_mode", "
            "enskog_chi", "lattice", "GR_BINS", "GR_WIDTH", "MAX_PACKING", "record_columns"]
 
 FORMAT = "granmix-md-checkpoint"
-#: 5: the event tree (a tournament tree instead of a binary heap); 4: int32
+#: 5: the event tree (a 4-ary tournament tree instead of a binary heap); 4: int32
 #: indices and event counters, neighbour lists, and the records as online
 #: blocks and a thinned series (bounded memory); 4, 3 and 2 are refused
 FORMAT_VERSION = 5
@@ -451,10 +451,9 @@ class Replica:
         self.occ = np.zeros(0 if self.lists else self.ncells // 64 + 2, dtype=np.uint64)
         self.nxt = np.zeros(n, dtype=np.int32)
         self.prv = np.zeros(n, dtype=np.int32)
-        # the event tree: node k's time and particle (nodes 1 to n - 1), the
-        # particles' own at n to 2n - 1
-        self.tk = np.zeros(2 * n)
-        self.tw = np.zeros(2 * n, dtype=np.int32)
+        # the event tree (a 4-ary tournament tree): each slot's time and particle
+        self.tk = np.zeros(K.tree_size(n))
+        self.tw = np.zeros(K.tree_size(n), dtype=np.int32)
         tmix = float(np.sum(counts * t0) / n)
         self.clock = np.array([0.0, tmix])
         self.tally = np.zeros(K.N_TALLY, dtype=np.int64)

@@ -53,7 +53,7 @@ CAP = 28
 SOFT = CAP - 2
 INF = np.inf
 #: levels of the event tree searched for the next event's particle (prefetch)
-LOOK = 5
+LOOK = 3
 
 # modes
 MODE_NONE = 0
@@ -136,60 +136,77 @@ def _pair_dt(pv, i, j, t, L0, L1, L2, best):
 
 
 # --------------------------------------------------------- event tree
-# A tournament (winner) tree over the particles' next events: for n particles,
-# node k (1 <= k < n) holds the earlier of its children 2k and 2k + 1 (the
-# left one on a tie): its time tk[k] and particle tw[k]; particle i is the leaf
-# n + i.  The root, node 1, is the earliest event.  Changing one time walks
-# its leaf's path to the root, at every level the same select without a
-# branch (a binary heap's sift chose a child by a branch that the machine
-# mispredicts half the time, docs/md.md, Speed).  The tree is a function of
-# the leaves' times alone.
+# A 4-ary tournament (winner) tree over the particles' next events, in arrays
+# of tree_size(n) slots: the root at slot ROOT = 3, the four children of an
+# inner slot s at slots 4 (s - 2) to 4 (s - 2) + 3 (aligned groups of four,
+# 32 bytes of times), so the parent of slot c is c // 4 + 2; m inner slots
+# (3 to m + 2) hold the earliest of their children (the first one on a tie):
+# its time tk and particle tw; particle i is the leaf m + 3 + i, and up to two
+# leaves after the last particle's have time INF.  Changing one time walks its
+# leaf's path to the root, at every level the same selects without a branch
+# (a binary heap's sift chose a child by a branch that the machine mispredicts
+# half the time; a binary tree has twice the levels, docs/md.md, Speed).  The
+# tree is a function of the leaves' times alone.
+ROOT = 3
+
+
+def tree_size(n: int) -> int:
+    """Slots of the event tree of n >= 1 particles (about 4n/3)."""
+    m = (n + (1 - n) % 3 - 1) // 3  # inner slots: 3 m + 1 leaves, n of them particles'
+    return 4 * m + 4
+
+
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
+def _tree_pick(tk, b):
+    """The earliest of the four slots b to b + 3 (the first on a tie): time, offset."""
+    b = np.uint64(b)
+    a0 = tk[b]
+    a1 = tk[b + np.uint64(1)]
+    a2 = tk[b + np.uint64(2)]
+    a3 = tk[b + np.uint64(3)]
+    r1 = a1 < a0
+    m01 = a1 if r1 else a0
+    i01 = 1 if r1 else 0
+    r3 = a3 < a2
+    m23 = a3 if r3 else a2
+    i23 = 3 if r3 else 2
+    r = m23 < m01
+    return (m23 if r else m01), (i23 if r else i01)
+
+
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _tree_set(tk, tw, i, key, top):
     """Particle i's next event at time ``key``.  ``top``: i is the root's
-    particle, the winner of every node on its path, which all change (no test
-    for an unchanged node)."""
-    n = tw.shape[0] >> 1
-    k = np.uint64(n + i)  # >= 0: no wrap-around code
-    tk[k] = key
-    k >>= np.uint64(1)
-    if top:
-        while k != 0:
-            c = k << np.uint64(1)
-            a0 = tk[c]
-            a1 = tk[c + np.uint64(1)]
-            right = a1 < a0
-            c = c + np.uint64(1) if right else c
-            tk[k] = a1 if right else a0
-            tw[k] = tw[c]
-            k >>= np.uint64(1)
-        return
-    while k != 0:
-        c = k << np.uint64(1)
-        a0 = tk[c]
-        a1 = tk[c + np.uint64(1)]
-        right = a1 < a0
-        c = c + np.uint64(1) if right else c
-        a = a1 if right else a0
-        w = tw[c]
-        if a == tk[k] and w == tw[k]:
-            return  # the node is unchanged, and so are those above it
-        tk[k] = a
-        tw[k] = w
-        k >>= np.uint64(1)
+    particle, the winner of every slot on its path, which all change (no test
+    for an unchanged slot; otherwise the walk stops at the first one)."""
+    c = np.uint64((tw.shape[0] >> 2) + 2 + i)  # i's leaf, m + 3 + i (>= 0: no wrap code)
+    tk[c] = key
+    while c > np.uint64(ROOT):
+        b = c & ~np.uint64(3)  # the first of c and its siblings
+        c = (c >> np.uint64(2)) + np.uint64(2)  # the parent
+        a, q = _tree_pick(tk, b)
+        w = tw[b + np.uint64(q)]
+        if not top and a == tk[c] and w == tw[c]:
+            return  # the slot is unchanged, and so are those above it
+        tk[c] = a
+        tw[c] = w
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
 def tree_fill(tk, tw, keys):
     """The event tree of the times ``keys`` (one per particle)."""
     n = keys.shape[0]
+    m = (tw.shape[0] >> 2) - 1
+    tk[:] = INF
+    tw[:] = 0
     for i in range(n):
-        tk[n + i] = keys[i]
-        tw[n + i] = i
-    for k in range(n - 1, 0, -1):
-        c = 2 * k + 1 if tk[2 * k + 1] < tk[2 * k] else 2 * k
-        tk[k] = tk[c]
-        tw[k] = tw[c]
+        tk[m + 3 + i] = keys[i]
+        tw[m + 3 + i] = i
+    for s in range(m + 2, ROOT - 1, -1):
+        b = (s - 2) << 2
+        a, q = _tree_pick(tk, b)
+        tk[s] = a
+        tw[s] = tw[b + q]
 
 
 # ------------------------------------------------------------- scanning
@@ -824,29 +841,33 @@ def _look_ahead(lists, pv, nbr, cc, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt,
     """Start fetching the data of the particle of the next event into the cache
     while this one runs: the next event is most likely the earliest of the
     subtrees that the root's winner beat in the top LOOK levels of the event
-    tree (the next event is there with probability 1 - 2^-LOOK; prefetches
+    tree (the next event is there with probability 1 - 4^-LOOK; prefetches
     only: no effect on results)."""
-    n = tw.shape[0] >> 1
-    w = tw[1]
-    k = 1
+    leaf0 = (tw.shape[0] >> 2) + 2  # the first leaf, m + 3
+    w = tw[ROOT]
+    sl = ROOT
     best = INF
     u = np.uint64(w)
     for _ in range(LOOK):
-        if k >= n:
+        if sl >= leaf0:
             break
-        c = 2 * k
-        on = tw[np.uint64(c)] == w  # the winner's side
-        sib = c + 1 if on else c
-        k = c if on else c + 1
-        if tk[np.uint64(sib)] < best:
-            best = tk[np.uint64(sib)]
-            u = np.uint64(tw[np.uint64(sib)])
+        b = (sl - 2) << 2
+        down = b
+        for q in range(4):
+            x = np.uint64(b + q)
+            on = tw[x] == w  # the winner's side
+            down = b + q if on else down
+            kq = INF if on else tk[x]
+            if kq < best:
+                best = kq
+                u = np.uint64(tw[x])
+        sl = down
     _prefetch(pv, u, 0)
     _prefetch(pv, u, 7)
     _prefetch1(ev_p, u)
     _prefetch1(ev_cnt, u)
     _prefetch1(cnt, u)
-    _prefetch1(tk, np.uint64(n) + u)
+    _prefetch1(tk, np.uint64(leaf0) + u)
     _prefetch1(kick_t, u)
     if lists:
         _prefetch(nbr, u, 0)
@@ -946,9 +967,9 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
         target = np.int64(math.floor((kstep + 1) * step * n * 0.5 + 0.5))
         vir[0] = 0.0
         while tally[T_COLL] < target:
-            i = tw[1]
+            i = tw[ROOT]
             iu = np.uint64(i)  # indices >= 0: no wrap-around code
-            t = tk[1]
+            t = tk[ROOT]
             if t == INF:
                 break
             tally[T_EVENTS] += 1
@@ -1088,14 +1109,14 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
             clock[0] = t
             if fetch and not lists:
                 # the next event's particle is the root now: its cell heads
-                k_next = tw[1]
+                k_next = tw[ROOT]
                 _fetch_cells(cc, head, k_next, ig)
                 q = ev_p[np.uint64(k_next)]
                 if q >= 0:
                     _prefetch(cc, np.uint64(q), 0)
             elif fetch:
                 # the next event's partner's neighbour list
-                k_next = tw[1]
+                k_next = tw[ROOT]
                 q = ev_p[np.uint64(k_next)]
                 if q >= 0:
                     _prefetch(nbr, np.uint64(q), 0)
