@@ -53,7 +53,7 @@ CAP = 28
 SOFT = CAP - 2
 INF = np.inf
 #: levels of the event tree searched for the next event's particle (prefetch)
-LOOK = 3
+LOOK = 5
 
 # modes
 MODE_NONE = 0
