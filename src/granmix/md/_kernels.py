@@ -911,6 +911,191 @@ def _fetch_rows(pv, cc, head, i, ig):
 
 
 # ------------------------------------------------------------- main loop
+@njit(cache=True, fastmath=FAST, error_model="numpy", _nrt=False)
+def _events(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt,
+            kick_t, tlast, cell, cc, head, occ, nxt, prv, tk, tw, rng, clock, counts, tally,
+            vir, mass, alpha, g, ig, fpar, ipar, zx, zr, target, scr_j, scr_d):
+    """The events of ``_steps`` until ``target`` collisions (or no event is left):
+    0; or 1 when a spatial sort is due first (then ``_steps`` sorts and calls again).
+    Compiled without numba's reference counting (``_nrt=False``; it allocates
+    nothing and calls nothing that does): each array handed to an inlined helper
+    would otherwise cost an atomic increment and decrement of its count, about 160
+    calls per collision at packing 0.1 (callgrind; docs/md.md, Speed).  The RNG
+    state is read from ``rng`` and written back."""
+    lists = len(lists_t) > 0  # a constant of the compiled variant
+    fetch = ipar[8] != 0
+    rows = ipar[8] > 1
+    mode = ipar[0]
+    dim = ipar[1]
+    L0, L1, L2 = g[0], g[1], g[2]
+    kick_sd = math.sqrt(fpar[1] / fpar[2]) if mode == MODE_WHITE_NOISE else 0.0
+    rate = fpar[2]
+    tc = fpar[4]
+    sort_every = ipar[6]
+    s0, s1, s2, s3 = rng[0], rng[1], rng[2], rng[3]
+    due = 0
+    while tally[T_COLL] < target:
+        i = tw[ROOT]
+        iu = np.uint64(i)  # indices >= 0: no wrap-around code
+        t = tk[ROOT]
+        if t == INF:
+            break
+        tally[T_EVENTS] += 1
+        if fetch:
+            _look_ahead(lists, pv, nbr, cc, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt,
+                        kick_t, tk, tw)
+            if not lists:
+                _fetch_cells(cc, head, i, ig)
+                if rows:
+                    _fetch_rows(pv, cc, head, i, ig)
+            else:  # the rows of i's neighbours (its list is in the cache)
+                for q in range(nn[iu]):
+                    _prefetch(pv, np.uint64(nbr[iu, q]), 0)
+        p = ev_p[iu]
+        # the particles to schedule afresh after this event (-1: none), at one
+        # call site of _rescan, so that numba inlines its code once: with four
+        # sites a cold compile took 100 s (cells) and 85 s (lists), with one
+        # 41 s and 27 s, at the same speed (docs/md.md, Speed)
+        r0 = i
+        r1 = -1
+        if p >= 0:
+            if fetch:
+                _prefetch(pv, np.uint64(p), 0)
+                _prefetch(pv, np.uint64(p), 7)
+                if not lists:  # cc has no rows with neighbour lists
+                    _prefetch(cc, np.uint64(p), 0)
+            _advance(pv, i, t)
+            if cnt[np.uint64(p)] != ev_cnt[iu]:
+                tally[T_INVALID] += 1  # stale: i is rescheduled
+            else:
+                j = p
+                ju = np.uint64(j)
+                if fetch and not lists:
+                    _fetch_cells(cc, head, j, ig)
+                _advance(pv, j, t)
+                dx = _wrap(pv[ju, 0] - pv[iu, 0], L0)
+                dy = _wrap(pv[ju, 1] - pv[iu, 1], L1)
+                dz = _wrap(pv[ju, 2] - pv[iu, 2], L2)
+                inv = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
+                nx = dx * inv
+                ny = dy * inv
+                nz = dz * inv
+                b = ((pv[ju, 3] - pv[iu, 3]) * nx + (pv[ju, 4] - pv[iu, 4]) * ny
+                     + (pv[ju, 5] - pv[iu, 5]) * nz)
+                if b < 0.0:
+                    si = species[iu]
+                    sj = species[ju]
+                    a = alpha[si, sj]
+                    if a < 1.0 and (t - tlast[iu] < tc or t - tlast[ju] < tc):
+                        a = 1.0
+                        tally[T_TC] += 1
+                    tlast[iu] = t
+                    tlast[ju] = t
+                    mi = mass[si]
+                    mj = mass[sj]
+                    f = (1.0 + a) * b / (mi + mj)
+                    fi = mj * f
+                    fj = mi * f
+                    pv[iu, 3] += fi * nx
+                    pv[iu, 4] += fi * ny
+                    pv[iu, 5] += fi * nz
+                    pv[ju, 3] -= fj * nx
+                    pv[ju, 4] -= fj * ny
+                    pv[ju, 5] -= fj * nz
+                    vir[0] -= (pv[iu, 7] + pv[ju, 7]) * mi * fi
+                    cnt[iu] += 1
+                    cnt[ju] += 1
+                    if si <= sj:
+                        counts[si, sj] += 1
+                    else:
+                        counts[sj, si] += 1
+                    tally[T_COLL] += 1
+                else:
+                    tally[T_RECEDE] += 1
+                r1 = j
+        elif p == KICK:
+            tally[T_KICKS] += 1
+            _advance(pv, i, t)
+            for k in range(dim):
+                z, s0, s1, s2, s3 = _normal(s0, s1, s2, s3, zx, zr)
+                pv[i, 3 + k] += kick_sd * z
+            r, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
+            kick_t[i] = t - math.log(1.0 - _unit(r)) / rate
+            cnt[i] += 1
+        elif p == SHELL:
+            # shell exit: new shell, new neighbours
+            tally[T_CROSS] += 1
+            _advance(pv, i, t)
+            _reshell(i, pv, ctr, nbr, nn, cell, head, nxt, prv, g, ig, scr_j, scr_d, tally)
+        else:
+            # cell crossing
+            tally[T_CROSS] += 1
+            _advance(pv, i, t)
+            code = CROSS - p
+            ax = code // 2
+            up = (code % 2) == 1
+            c3 = cc[iu, ax]
+            if up:
+                c3 += 1
+                if c3 >= ig[ax]:
+                    c3 = 0
+                    pv[iu, ax] -= g[ax]
+            else:
+                c3 -= 1
+                if c3 < 0:
+                    c3 = ig[ax] - 1
+                    pv[iu, ax] += g[ax]
+            cc[iu, ax] = c3
+            c_old = cell[iu]
+            c_new = (cc[iu, 0] * ig[1] + cc[iu, 1]) * ig[2] + cc[iu, 2]
+            _move_cell(cell, head, nxt, prv, i, c_new)
+            if head[np.uint64(c_old)] < 0:
+                _occ_set(occ, c_old, False)
+            _occ_set(occ, c_new, True)
+            # only the new layer is scanned while i's candidate is valid or i has
+            # none: every other pair of the old cells is then one that does not
+            # collide, one later than the candidate, or one the other particle
+            # found when its velocity last changed or it came near (its own
+            # candidate, or behind an earlier one).  A stale candidate may hide
+            # the second best: then all 3^d cells (docs/md.md, Algorithm).
+            pc = cand_p[iu]
+            if pc < 0 or (cnt[np.uint64(pc)] == cand_cnt[iu] and cand_t[iu] >= t):
+                dtc = cand_t[iu] - t if pc >= 0 else INF
+                dtc, pc = _layer_scan(pv, cc, head, occ, nxt, i, t, g, ig, ax, up, dtc, pc)
+                if pc >= 0:
+                    cand_cnt[iu] = cnt[np.uint64(pc)]
+                _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t,
+                        tk, tw, dtc, pc, True)
+                r0 = -1
+        rs = r1  # each of a colliding pair skips the other
+        while r0 >= 0:
+            _rescan(lists, r0, rs, t, pv, ctr, nbr, nn, cc, head, occ, nxt, cnt, ev_p, ev_cnt,
+                    cand_t, cand_p, cand_cnt, kick_t, tk, tw, g, ig, r0 == i)
+            rs = r0
+            r0 = r1
+            r1 = -1
+        clock[0] = t
+        if fetch and not lists:
+            # the next event's particle is the root now: its cell heads
+            k_next = tw[ROOT]
+            _fetch_cells(cc, head, k_next, ig)
+            q = ev_p[np.uint64(k_next)]
+            if q >= 0:
+                _prefetch(cc, np.uint64(q), 0)
+        elif fetch:
+            # the next event's partner's neighbour list
+            k_next = tw[ROOT]
+            q = ev_p[np.uint64(k_next)]
+            if q >= 0:
+                _prefetch(nbr, np.uint64(q), 0)
+                _prefetch(nbr, np.uint64(q), nbr.shape[1] - 1)
+        if sort_every > 0 and tally[T_COLL] >= (tally[T_SORT] + 1) * sort_every:
+            due = 1
+            break
+    rng[0], rng[1], rng[2], rng[3] = s0, s1, s2, s3
+    return due
+
+
 @njit(cache=True, fastmath=FAST, error_model="numpy")
 def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt,
            kick_t, tlast, cell, cc, head, occ, nxt, prv, tk, tw, rng, clock, counts, tally,
@@ -939,25 +1124,17 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
     Stops early if a neighbour list overflows (tally[T_OVERFLOW] > 0).
     """
     lists = len(lists_t) > 0  # a constant of the compiled variant
-    fetch = ipar[8] != 0
-    rows = ipar[8] > 1
     n = pv.shape[0]
     ns = mass.shape[0]
     mode = ipar[0]
     dim = ipar[1]
-    L0, L1, L2 = g[0], g[1], g[2]
     step = fpar[0]
-    kick_sd = math.sqrt(fpar[1] / fpar[2]) if mode == MODE_WHITE_NOISE else 0.0
-    rate = fpar[2]
     t_target = fpar[3]
-    tc = fpar[4]
     hw = fpar[5]
     nbins = hist.shape[1]
-    s0, s1, s2, s3 = rng[0], rng[1], rng[2], rng[3]
     outT = np.empty(ns)
     outq = np.empty(ns)
     ucom = np.empty(3)
-    sort_every = ipar[6]
     scr_j = np.empty(n if lists else 1, dtype=np.int32)  # scratch of _reshell
     scr_d = np.empty(n if lists else 1)
     for ks in range(n_steps):
@@ -966,171 +1143,19 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
         kstep = k0 + ks
         target = np.int64(math.floor((kstep + 1) * step * n * 0.5 + 0.5))
         vir[0] = 0.0
-        while tally[T_COLL] < target:
-            i = tw[ROOT]
-            iu = np.uint64(i)  # indices >= 0: no wrap-around code
-            t = tk[ROOT]
-            if t == INF:
-                break
-            tally[T_EVENTS] += 1
-            if fetch:
-                _look_ahead(lists, pv, nbr, cc, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt,
-                            kick_t, tk, tw)
-                if not lists:
-                    _fetch_cells(cc, head, i, ig)
-                    if rows:
-                        _fetch_rows(pv, cc, head, i, ig)
-                else:  # the rows of i's neighbours (its list is in the cache)
-                    for q in range(nn[iu]):
-                        _prefetch(pv, np.uint64(nbr[iu, q]), 0)
-            p = ev_p[iu]
-            # the particles to schedule afresh after this event (-1: none), at one
-            # call site of _rescan, so that numba inlines its code once: with four
-            # sites a cold compile took 100 s (cells) and 85 s (lists), with one
-            # 41 s and 27 s, at the same speed (docs/md.md, Speed)
-            r0 = i
-            r1 = -1
-            if p >= 0:
-                if fetch:
-                    _prefetch(pv, np.uint64(p), 0)
-                    _prefetch(pv, np.uint64(p), 7)
-                    if not lists:  # cc has no rows with neighbour lists
-                        _prefetch(cc, np.uint64(p), 0)
-                _advance(pv, i, t)
-                if cnt[np.uint64(p)] != ev_cnt[iu]:
-                    tally[T_INVALID] += 1  # stale: i is rescheduled
-                else:
-                    j = p
-                    ju = np.uint64(j)
-                    if fetch and not lists:
-                        _fetch_cells(cc, head, j, ig)
-                    _advance(pv, j, t)
-                    dx = _wrap(pv[ju, 0] - pv[iu, 0], L0)
-                    dy = _wrap(pv[ju, 1] - pv[iu, 1], L1)
-                    dz = _wrap(pv[ju, 2] - pv[iu, 2], L2)
-                    inv = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
-                    nx = dx * inv
-                    ny = dy * inv
-                    nz = dz * inv
-                    b = ((pv[ju, 3] - pv[iu, 3]) * nx + (pv[ju, 4] - pv[iu, 4]) * ny
-                         + (pv[ju, 5] - pv[iu, 5]) * nz)
-                    if b < 0.0:
-                        si = species[iu]
-                        sj = species[ju]
-                        a = alpha[si, sj]
-                        if a < 1.0 and (t - tlast[iu] < tc or t - tlast[ju] < tc):
-                            a = 1.0
-                            tally[T_TC] += 1
-                        tlast[iu] = t
-                        tlast[ju] = t
-                        mi = mass[si]
-                        mj = mass[sj]
-                        f = (1.0 + a) * b / (mi + mj)
-                        fi = mj * f
-                        fj = mi * f
-                        pv[iu, 3] += fi * nx
-                        pv[iu, 4] += fi * ny
-                        pv[iu, 5] += fi * nz
-                        pv[ju, 3] -= fj * nx
-                        pv[ju, 4] -= fj * ny
-                        pv[ju, 5] -= fj * nz
-                        vir[0] -= (pv[iu, 7] + pv[ju, 7]) * mi * fi
-                        cnt[iu] += 1
-                        cnt[ju] += 1
-                        if si <= sj:
-                            counts[si, sj] += 1
-                        else:
-                            counts[sj, si] += 1
-                        tally[T_COLL] += 1
-                    else:
-                        tally[T_RECEDE] += 1
-                    r1 = j
-            elif p == KICK:
-                tally[T_KICKS] += 1
-                _advance(pv, i, t)
-                for k in range(dim):
-                    z, s0, s1, s2, s3 = _normal(s0, s1, s2, s3, zx, zr)
-                    pv[i, 3 + k] += kick_sd * z
-                r, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
-                kick_t[i] = t - math.log(1.0 - _unit(r)) / rate
-                cnt[i] += 1
-            elif p == SHELL:
-                # shell exit: new shell, new neighbours
-                tally[T_CROSS] += 1
-                _advance(pv, i, t)
-                _reshell(i, pv, ctr, nbr, nn, cell, head, nxt, prv, g, ig, scr_j, scr_d, tally)
+        while _events(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p,
+                      cand_cnt, kick_t, tlast, cell, cc, head, occ, nxt, prv, tk, tw, rng, clock,
+                      counts, tally, vir, mass, alpha, g, ig, fpar, ipar, zx, zr, target, scr_j,
+                      scr_d) == 1:
+            tally[T_SORT] += 1
+            if lists:
+                spatial_sort_lists(pv, ctr, nbr, nn, species, cnt, kick_t, tlast, cell,
+                                   head, nxt, prv, ev_p, ev_cnt, tk, tw, clock, g,
+                                   tally)
             else:
-                # cell crossing
-                tally[T_CROSS] += 1
-                _advance(pv, i, t)
-                code = CROSS - p
-                ax = code // 2
-                up = (code % 2) == 1
-                c3 = cc[iu, ax]
-                if up:
-                    c3 += 1
-                    if c3 >= ig[ax]:
-                        c3 = 0
-                        pv[iu, ax] -= g[ax]
-                else:
-                    c3 -= 1
-                    if c3 < 0:
-                        c3 = ig[ax] - 1
-                        pv[iu, ax] += g[ax]
-                cc[iu, ax] = c3
-                c_old = cell[iu]
-                c_new = (cc[iu, 0] * ig[1] + cc[iu, 1]) * ig[2] + cc[iu, 2]
-                _move_cell(cell, head, nxt, prv, i, c_new)
-                if head[np.uint64(c_old)] < 0:
-                    _occ_set(occ, c_old, False)
-                _occ_set(occ, c_new, True)
-                # only the new layer is scanned while i's candidate is valid or i has
-                # none: every other pair of the old cells is then one that does not
-                # collide, one later than the candidate, or one the other particle
-                # found when its velocity last changed or it came near (its own
-                # candidate, or behind an earlier one).  A stale candidate may hide
-                # the second best: then all 3^d cells (docs/md.md, Algorithm).
-                pc = cand_p[iu]
-                if pc < 0 or (cnt[np.uint64(pc)] == cand_cnt[iu] and cand_t[iu] >= t):
-                    dtc = cand_t[iu] - t if pc >= 0 else INF
-                    dtc, pc = _layer_scan(pv, cc, head, occ, nxt, i, t, g, ig, ax, up, dtc, pc)
-                    if pc >= 0:
-                        cand_cnt[iu] = cnt[np.uint64(pc)]
-                    _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t,
-                            tk, tw, dtc, pc, True)
-                    r0 = -1
-            rs = r1  # each of a colliding pair skips the other
-            while r0 >= 0:
-                _rescan(lists, r0, rs, t, pv, ctr, nbr, nn, cc, head, occ, nxt, cnt, ev_p, ev_cnt,
-                        cand_t, cand_p, cand_cnt, kick_t, tk, tw, g, ig, r0 == i)
-                rs = r0
-                r0 = r1
-                r1 = -1
-            clock[0] = t
-            if fetch and not lists:
-                # the next event's particle is the root now: its cell heads
-                k_next = tw[ROOT]
-                _fetch_cells(cc, head, k_next, ig)
-                q = ev_p[np.uint64(k_next)]
-                if q >= 0:
-                    _prefetch(cc, np.uint64(q), 0)
-            elif fetch:
-                # the next event's partner's neighbour list
-                k_next = tw[ROOT]
-                q = ev_p[np.uint64(k_next)]
-                if q >= 0:
-                    _prefetch(nbr, np.uint64(q), 0)
-                    _prefetch(nbr, np.uint64(q), nbr.shape[1] - 1)
-            if sort_every > 0 and tally[T_COLL] >= (tally[T_SORT] + 1) * sort_every:
-                tally[T_SORT] += 1
-                if lists:
-                    spatial_sort_lists(pv, ctr, nbr, nn, species, cnt, kick_t, tlast, cell,
-                                       head, nxt, prv, ev_p, ev_cnt, tk, tw, clock, g,
-                                       tally)
-                else:
-                    spatial_sort(pv, species, cnt, kick_t, tlast, cell, cc, head, occ, nxt, prv,
-                                 ev_p, ev_cnt, cand_t, cand_p, cand_cnt, tk, tw, clock,
-                                 g, ig)
+                spatial_sort(pv, species, cnt, kick_t, tlast, cell, cc, head, occ, nxt, prv,
+                             ev_p, ev_cnt, cand_t, cand_p, cand_cnt, tk, tw, clock,
+                             g, ig)
         # ---- end of step: record
         t = clock[0]
         _snapshot(pv, species, mass, ns, dim, outT, outq, ucom)
@@ -1179,7 +1204,6 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
             again = True
         clock[1] = tmix
         if again:
-            rng[0], rng[1], rng[2], rng[3] = s0, s1, s2, s3
             tally[T_REBUILD] += 1
             if lists:  # the shells stay; only the events change
                 reschedule(pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, tk, tw, clock, g,
@@ -1187,7 +1211,6 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
             else:
                 rebuild(pv, cell, cc, head, occ, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p,
                         cand_cnt, kick_t, tk, tw, clock, g, ig)
-    rng[0], rng[1], rng[2], rng[3] = s0, s1, s2, s3
 
 
 #: the event loop is compiled once per scheme (cell scans or neighbour lists),
