@@ -1121,7 +1121,10 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
     neighbour list of its partner; ipar[8] == 2 (cell scans at higher
     packing): also the rows of the first particle in each of those cells
     (``_fetch_rows``); prefetches only, no effect on results.
-    Stops early if a neighbour list overflows (tally[T_OVERFLOW] > 0).
+    Stops early if a neighbour list overflows (tally[T_OVERFLOW] > 0).  The
+    events themselves are run by ``_events`` (no reference counting); this
+    function makes the scratch arrays, does the spatial sorts it asks for and
+    the step ends.
     """
     lists = len(lists_t) > 0  # a constant of the compiled variant
     n = pv.shape[0]
