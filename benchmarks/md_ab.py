@@ -51,7 +51,7 @@ def kernel_state(rep, kernels) -> list:
     names = state_args(kernels)
     have = {k: getattr(rep, k).copy() for k in names if hasattr(rep, k)}
     n = rep.pv.shape[0]
-    leaf0 = rep.tk.shape[0] // 4 + 2  # the installed kernel's 4-ary tree
+    leaf0 = K.first_leaf(rep.tk.shape[0])  # the installed kernel's 4-ary tree
     times = rep.tk[leaf0:leaf0 + n].copy()
     if "hk" in names:  # a binary heap (checkpoint format 4)
         have["hk"], have["hi"] = np.empty(n), np.empty(n, dtype=np.int32)

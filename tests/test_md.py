@@ -354,7 +354,8 @@ def test_event_tree_against_sorting(n, ties):
     _tree_change(tk, tw, who, new)
     for w, v in zip(who, new):
         keys[w] = v
-    leaf0 = m + 3
+    leaf0 = K.first_leaf(size)
+    assert leaf0 == m + 3  # the inner slots 3 to m + 2 come first
     np.testing.assert_array_equal(tk[leaf0:leaf0 + n], keys)
     np.testing.assert_array_equal(tw[leaf0:leaf0 + n], np.arange(n))
     assert np.all(tk[leaf0 + n:] == np.inf)

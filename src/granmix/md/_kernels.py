@@ -156,6 +156,12 @@ def tree_size(n: int) -> int:
     return 4 * m + 4
 
 
+@njit(cache=True, inline="always")
+def first_leaf(size):
+    """The slot of particle 0's leaf in an event tree of ``size`` slots (m + 3)."""
+    return (size >> 2) + 2
+
+
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
 def _tree_pick(tk, b):
     """The earliest of the four slots b to b + 3 (the first on a tie): time, offset."""
@@ -179,7 +185,7 @@ def _tree_set(tk, tw, i, key, top):
     """Particle i's next event at time ``key``.  ``top``: i is the root's
     particle, the winner of every slot on its path, which all change (no test
     for an unchanged slot; otherwise the walk stops at the first one)."""
-    c = np.uint64((tw.shape[0] >> 2) + 2 + i)  # i's leaf, m + 3 + i (>= 0: no wrap code)
+    c = np.uint64(first_leaf(tw.shape[0]) + i)  # i's leaf (>= 0: no wrap-around code)
     tk[c] = key
     while c > np.uint64(ROOT):
         b = c & ~np.uint64(3)  # the first of c and its siblings
@@ -196,13 +202,13 @@ def _tree_set(tk, tw, i, key, top):
 def tree_fill(tk, tw, keys):
     """The event tree of the times ``keys`` (one per particle)."""
     n = keys.shape[0]
-    m = (tw.shape[0] >> 2) - 1
+    leaf0 = first_leaf(tw.shape[0])
     tk[:] = INF
     tw[:] = 0
     for i in range(n):
-        tk[m + 3 + i] = keys[i]
-        tw[m + 3 + i] = i
-    for s in range(m + 2, ROOT - 1, -1):
+        tk[leaf0 + i] = keys[i]
+        tw[leaf0 + i] = i
+    for s in range(leaf0 - 1, ROOT - 1, -1):
         b = (s - 2) << 2
         a, q = _tree_pick(tk, b)
         tk[s] = a
@@ -635,7 +641,8 @@ def reschedule(pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, tk, tw, clock, g, ta
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
-def rebuild_lists(pv, ctr, nbr, nn, cell, head, nxt, prv, cnt, ev_p, ev_cnt, kick_t, tk, tw, clock, g, ig, tally):
+def rebuild_lists(pv, ctr, nbr, nn, cell, head, nxt, prv, cnt, ev_p, ev_cnt, kick_t, tk, tw,
+                  clock, g, ig, tally):
     """Bring every particle to the clock's time, give each a fresh shell at
     its position (cells and neighbour lists built from nothing) and schedule
     every particle afresh."""
@@ -843,7 +850,7 @@ def _look_ahead(lists, pv, nbr, cc, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt,
     subtrees that the root's winner beat in the top LOOK levels of the event
     tree (the next event is there with probability 1 - 4^-LOOK; prefetches
     only: no effect on results)."""
-    leaf0 = (tw.shape[0] >> 2) + 2  # the first leaf, m + 3
+    leaf0 = first_leaf(tw.shape[0])
     w = tw[ROOT]
     sl = ROOT
     best = INF
@@ -921,7 +928,14 @@ def _events(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_
     nothing and calls nothing that does): each array handed to an inlined helper
     would otherwise cost an atomic increment and decrement of its count, about 160
     calls per collision at packing 0.1 (callgrind; docs/md.md, Speed).  The RNG
-    state is read from ``rng`` and written back."""
+    state is read from ``rng`` and written back.  ipar[8] != 0: each event
+    starts fetching the data of the next event's particle (``_look_ahead``),
+    the partner's row and the cell-list heads around both particles
+    (``_fetch_cells``) or the rows of its neighbours into the cache, and at its
+    end the cell-list heads around the next event's particle or the neighbour
+    list of its partner; ipar[8] == 2 (cell scans at higher packing): also the
+    rows of the first particle in each of those cells (``_fetch_rows``);
+    prefetches only, no effect on results."""
     lists = len(lists_t) > 0  # a constant of the compiled variant
     fetch = ipar[8] != 0
     rows = ipar[8] > 1
@@ -1113,18 +1127,10 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
     type, makes ``lists`` a constant, so that each of the two variants is
     compiled with only its own code (``run_steps`` passes it from ipar[7]).
     lists: neighbour lists (ctr, nbr, nn; shell exits) instead of the cell
-    scans (cc, cand_*; cell crossings).  ipar[8] != 0: each event starts
-    fetching the data of the next event's particle (``_look_ahead``), the
-    partner's row and the cell-list heads around both particles
-    (``_fetch_cells``) or the rows of its neighbours into the cache, and at
-    its end the cell-list heads around the next event's particle or the
-    neighbour list of its partner; ipar[8] == 2 (cell scans at higher
-    packing): also the rows of the first particle in each of those cells
-    (``_fetch_rows``); prefetches only, no effect on results.
-    Stops early if a neighbour list overflows (tally[T_OVERFLOW] > 0).  The
-    events themselves are run by ``_events`` (no reference counting); this
-    function makes the scratch arrays, does the spatial sorts it asks for and
-    the step ends.
+    scans (cc, cand_*; cell crossings).  Stops early if a neighbour list
+    overflows (tally[T_OVERFLOW] > 0).  The events themselves are run by
+    ``_events`` (no reference counting); this function makes the scratch
+    arrays, does the spatial sorts it asks for and the step ends.
     """
     lists = len(lists_t) > 0  # a constant of the compiled variant
     n = pv.shape[0]
