@@ -43,6 +43,10 @@ def test_runs_are_sized_before_they_start(capsys, monkeypatch, args, limit, stat
     code, _, err = cli(capsys, *args)
     assert code == status, err
     assert text in one_line(err)
+    assert "{" not in err and "}" not in err, err  # every placeholder filled in
+    if "the run needs" in text and limit is not None:
+        from granmix.dsmc._run import _size
+        assert f"more than the {_size(limit)} available" in one_line(err)
 
 
 def test_worker_processes_count_in_the_estimate():

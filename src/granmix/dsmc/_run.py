@@ -768,7 +768,8 @@ def _check_memory(mixture, particles, collisions, burn_in, step, samples, worker
                  else "particles")
         raise ParameterError(param, f"the run needs about {_size(need)} of memory "
                                     f"({workers} replica(s) of {particles} particles; "
-                                    "the run length does not count), more than the {_size(limit)} available "
+                                    f"the run length does not count), more than the {_size(limit)} "
+                                    "available "
                                     "(MemAvailable, or GRANMIX_MEMORY_LIMIT); use fewer "
                                     "particles or workers, or a shorter run")
 
