@@ -6,7 +6,8 @@ Configurations (those of the issue and of FSmallenburg/EDMD's paper):
 and 0.45 (10,976 particles); the same binary mixture inelastic (alpha 0.9)
 under white noise (the default kick rate, 1.5 kicks per collision at
 alpha = 0.9), printed as a ratio to its elastic run; the cost per
-collision from 1e4 to 1e6 particles (packing 0.3); the bytes of state per
+collision from 1e4 to 1e6 particles (packing 0.3; with a peer, the peer's
+too, at the nearest sizes 4 m^3 of its fcc start); the bytes of state per
 particle.  Each run starts from the lattice, melts for 30 collisions per
 particle (not timed; 5 for the cost-per-collision points), then times a
 fixed number of collisions as a run does them: in steps of the default
@@ -23,7 +24,8 @@ prints that).  Ratios granmix/peer are printed, of CPU-time rates measured
 back to back in this run (on a loaded machine the wall-time rates depend on
 what else runs; the CPU time much less).
 
-    python benchmarks/md_bench.py [--quick] [--scaling 1e4 1e5 1e6] [--repeat K]
+    python benchmarks/md_bench.py [--quick] [--scaling 1e4 1e5 1e6] [--scaling-only]
+        [--repeat K]
 
 With ``--repeat K`` each point is timed K times (granmix and the peer
 alternating) and the fastest of each is kept.
@@ -99,6 +101,12 @@ def state_bytes(rep):
     return sum(a.nbytes for a in arrays) / rep.pv.shape[0]
 
 
+def fcc_size(n):
+    """The number of particles 4 m^3 of an fcc lattice nearest to n."""
+    m = max(1, round((n / 4) ** (1 / 3)))
+    return 4 * m ** 3
+
+
 def peer(particles, packing, ratio, collisions):
     cmd = os.environ.get("GRANMIX_PEER_EDMD")
     if not cmd:
@@ -113,6 +121,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer collisions (smoke run)")
     ap.add_argument("--scaling", nargs="*", type=float, default=[1e4, 1e5, 1e6])
+    ap.add_argument("--scaling-only", action="store_true",
+                    help="only the cost per collision against the number of particles")
     ap.add_argument("--repeat", type=int, default=1,
                     help="time each point this many times, alternating with the peer, and "
                          "keep the fastest of each (single runs scatter by 0.05-0.3)")
@@ -128,7 +138,7 @@ def main(argv=None):
               (108000, 0.1, 1.0), (108000, 0.3, 1.0), (108000, 0.45, 1.0),
               (10976, 0.3, 0.6), (10976, 0.45, 0.6)]
     elastic_binary = {}
-    for n, phi, ratio in points:
+    for n, phi, ratio in points if not args.scaling_only else []:
         coll = per if n < 50000 else per / 4
         rep = build(n, phi, ratio, collisions=coll, steps=k)
         rates = []
@@ -142,7 +152,7 @@ def main(argv=None):
               f"{state_bytes(rep):>10.0f} "
               f"{'-' if p is None or p != p else f'{p / 1e6:.3f}':>9} "
               f"{'-' if p is None or p != p else f'{cps / p:.2f}':>6}")
-    for phi in (0.3,):
+    for phi in (0.3,) if not args.scaling_only else ():
         rep = build(10976, phi, 0.6, alpha=0.9, heating=WhiteNoise(), collisions=per,
                     steps=k)
         cps, wps, epc = timed(rep, k)
@@ -151,16 +161,24 @@ def main(argv=None):
               f"vs elastic binary: {cps / elastic_binary[phi]:.2f}")
     if args.scaling:
         print("\ncost per collision, one species, phi = 0.3")
-        base = None
+        base = peer_base = None
         for n in args.scaling:
             n = int(n)
             coll = max(1.0, min(per, 4e6 / n))
             rep = build(n, 0.3, collisions=coll, melt=MELT_SCALING, steps=k)
-            cps, wps, epc = timed(rep, k)
+            rates = []
+            n4 = fcc_size(n)  # the peer's fcc start: 4 m^3 particles
+            cps, wps, epc = timed(rep, k, lambda: rates.append(
+                peer(n4, 0.3, 1.0, max(coll * n4 / 2, 1e6))))
             ns = 1e9 / cps
             base = base or ns
-            print(f"  N = {n:>8}: {ns:8.0f} ns per collision (x{ns / base:.2f}), "
-                  f"{state_bytes(rep):.0f} B/particle")
+            line = (f"  N = {n:>8}: {ns:8.0f} ns per collision (x{ns / base:.2f}), "
+                    f"{state_bytes(rep):.0f} B/particle")
+            if rates and rates[0] is not None:
+                pns = 1e9 / max(rates)
+                peer_base = peer_base or pns
+                line += f"; peer at N = {n4}: {pns:.0f} ns (x{pns / peer_base:.2f})"
+            print(line)
 
 
 if __name__ == "__main__":
