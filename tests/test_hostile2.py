@@ -9,6 +9,8 @@ the machine.
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -338,3 +340,39 @@ def test_unresolvable_mass_ratio_says_so_not_no_steady_state():
     res = steady_state(Mixture.create([1e250, 1.0], restitution=0.9), FreeCooling())
     assert not res.success and np.isnan(res.temperature_ratio)
     assert "not resolved in double precision" in str(res.message)
+
+
+#: an option that the chosen heating does not read, typed on the command line:
+#: refused (ignoring it would run what the user did not ask for)
+UNUSED = [
+    (["ratio", "--mass", "1", "2", "--alpha", "0.9", "--temperature", "-1"], "temperature"),
+    (["ratio", "--mass", "1", "2", "--alpha", "0.9", "--heating", "tracer", "--bath", "1"],
+     "bath"),
+    (["ratio", "--mass", "1", "2", "--alpha", "0.9", "--heating", "elastic-bath",
+      "--tracer", "2"], "tracer"),
+    (DSMC + ["--heating", "free-cooling", "--noise", "2"], "noise"),
+    (MD + ["--heating", "white-noise", "--temperature", "2"], "temperature"),
+]
+
+
+@pytest.mark.parametrize("args,param", UNUSED, ids=[" ".join(a[-2:]) for a, _ in UNUSED])
+def test_options_the_heating_does_not_read_are_refused(capsys, args, param):
+    code, _, err = cli(capsys, *args)
+    assert code == 2, err
+    line = one_line(err)
+    assert line.startswith(f"Error: {param}: --{param} is not read by --heating"), line
+
+
+def test_options_the_heating_reads_are_taken(capsys):
+    base = ["ratio", "--mass", "1", "2", "--alpha", "0.9", "--json"]
+    code, out, err = cli(capsys, *base, "--heating", "elastic-bath", "--temperature", "2",
+                         "--bath", "2")
+    assert code == 0, err
+    hot = json.loads(out)["temperatures"]
+    code, out, err = cli(capsys, *base, "--heating", "elastic-bath", "--bath", "2")
+    assert code == 0, err
+    # the bath's temperature scales every temperature (the collision rules are
+    # invariant under a common velocity scale)
+    assert np.allclose(hot, 2 * np.asarray(json.loads(out)["temperatures"]), rtol=1e-9)
+    code, _, err = cli(capsys, *base, "--noise", "3")  # white noise (the default) reads it
+    assert code == 0, err

@@ -161,10 +161,13 @@ def _keep_power(ctx, param, value):
     ctx.meta[_POWER_KEY] = value
 
 
-def heating_from_options(heating, noise, temperature, bath, tracer, n_species, power=None):
+def heating_from_options(heating, noise, temperature, bath, tracer, n_species, power=None,
+                         refuse_unused=True):
     """Build the heating object; species numbers on the command line are 1-based.
 
     ``power`` (the raw ``--power`` values) defaults to those of the running command.
+    ``refuse_unused``: an option typed on the command line that this heating does
+    not read is an error (not where the heating comes from a table's row).
     """
     if power is None:
         ctx = click.get_current_context(silent=True)
@@ -182,8 +185,25 @@ def heating_from_options(heating, noise, temperature, bath, tracer, n_species, p
                                           f"--mass), got {len(values)}")
         given["power"] = values
     cls = HEATINGS.get(heating)
+    if cls is not None and refuse_unused:
+        _refuse_unused(cls, given)
     options = {} if cls is None else {k: given[k] for k in cls.options}
     return heating_from_name(heating, **options)
+
+
+def _refuse_unused(cls, given):
+    """An option typed on the command line that the heating does not read is
+    refused (it would be ignored: a run the user did not ask for)."""
+    ctx = click.get_current_context(silent=True)
+    if ctx is None:
+        return
+    for key in given:
+        if key in cls.options or key == "power":
+            continue
+        if ctx.get_parameter_source(key) == click.core.ParameterSource.COMMANDLINE:
+            users = [name for name, c in HEATINGS.items() if key in c.options]
+            raise ParameterError(key, f"--{key} is not read by --heating {cls.name}; it "
+                                      f"goes with {', '.join(users)}")
 
 
 def dump_json(obj) -> str:

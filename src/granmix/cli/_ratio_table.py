@@ -504,7 +504,8 @@ def _solve_group(key, index, arrays, lines, path):
     try:
         # the rows of a group share its heating: an error is the group's first row's
         heat = heating_from_options(spec["heating"], spec["noise"], spec["temperature"],
-                                    int(spec["bath"]), int(spec["tracer"]), arrays["mass"].shape[1])
+                                    int(spec["bath"]), int(spec["tracer"]), arrays["mass"].shape[1],
+                                    refuse_unused=False)  # the options serve the rows that read them
         check_heating(mixture, heat)
     except ParameterError as exc:
         raise ParameterError("table", f"{path} line {lines[0 if index is None else index[0]]}: "

@@ -212,7 +212,7 @@ def build_point(state: State) -> Point:
             state.heating, parse_number("noise", state.noise or "1"),
             parse_number("temperature", state.temperature or "1"),
             parse_integer("bath", state.bath or "2"), parse_integer("tracer", state.tracer or "1"), n,
-            power=_tokens(state.power))
+            power=_tokens(state.power), refuse_unused=False)  # the page keeps every field
         granmix.theory._steady.check_heating(mixture, heating)
     except FieldError:
         raise
