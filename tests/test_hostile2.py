@@ -376,3 +376,31 @@ def test_options_the_heating_reads_are_taken(capsys):
     assert np.allclose(hot, 2 * np.asarray(json.loads(out)["temperatures"]), rtol=1e-9)
     code, _, err = cli(capsys, *base, "--noise", "3")  # white noise (the default) reads it
     assert code == 0, err
+
+
+def test_a_table_that_is_a_pipe_is_refused_not_waited_on(capsys, tmp_path):
+    # read more than once (its header, its blocks): a pipe would lose its header to
+    # the first read; refused before it is opened (opening a FIFO blocks)
+    import os
+
+    fifo = tmp_path / "t.csv"
+    os.mkfifo(fifo)
+    code, _, err = cli(capsys, "ratio", "--table", str(fifo), "--alpha", "0.9")
+    assert code == 2, err
+    assert "table:" in one_line(err) and "is not a regular file" in one_line(err)
+
+
+@pytest.mark.skipif(not __import__("os").path.exists("/dev/full"), reason="needs /dev/full")
+@pytest.mark.parametrize("args", [["ratio", "--mass", "1", "2", "--alpha", "0.9", "--json"],
+                                  ["ratio", "--mass", "1", "2", "--alpha", "0.9"]])
+def test_a_full_standard_output_is_one_line_naming_it(args):
+    import subprocess
+    import sys
+
+    with open("/dev/full", "w") as full:
+        out = subprocess.run([sys.executable, "-c", "from granmix.cli import main; main()",
+                              *args], stdout=full, stderr=subprocess.PIPE, text=True,
+                             timeout=120)
+    assert out.returncode == 2, out.stderr
+    assert out.stderr.strip().splitlines() == [
+        "Error: stdout: cannot write the standard output: No space left on device"]

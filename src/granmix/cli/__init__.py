@@ -7,6 +7,7 @@ errors print one line naming the parameter and exit with status 2.
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 
 import click
@@ -95,6 +96,26 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
         pass
 
 
+def _stdout_broken(exc: OSError) -> bool:
+    """Whether ``exc`` came from writing the standard output (the commands write it
+    with ``click.echo``; the error messages go to the standard error); if so the
+    standard output is pointed at /dev/null, so that the exit's flush of what is
+    left in its buffer does not fail again."""
+    tb = exc.__traceback__
+    while tb is not None and tb.tb_next is not None:
+        tb = tb.tb_next
+    if tb is None or tb.tb_frame.f_code is not click.utils.echo.__code__:
+        return False
+    if tb.tb_frame.f_locals.get("file") not in (None, sys.stdout):
+        return False
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+    return True
+
+
 def main(argv=None):
     """Console entry point: run the CLI, turning parameter errors into exit 2."""
     import signal
@@ -127,7 +148,12 @@ def main(argv=None):
         click.echo(f"Error: {exc}", err=True)
         sys.exit(2)
     except OSError as exc:
-        # a file that cannot be read or written outside the checked paths: one line
+        # a file that cannot be read or written outside the checked paths, or the
+        # standard output (a full disk, a closed pipe): one line
+        if not getattr(exc, "filename", None) and _stdout_broken(exc):
+            click.echo(f"Error: stdout: cannot write the standard output: "
+                       f"{exc.strerror or exc}", err=True)
+            sys.exit(2)
         where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
         click.echo(f"Error: file{where}: {exc.strerror or exc}", err=True)
         sys.exit(2)

@@ -38,7 +38,9 @@ from __future__ import annotations
 
 import csv
 import io
+import os
 import re
+import stat
 from dataclasses import dataclass
 
 import numpy as np
@@ -115,6 +117,11 @@ def _ratio(res, i, j):
 # ------------------------------------------------------------------ reading
 def _header(path) -> list[str]:
     try:
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            # read more than once (header, blocks, the error path): not a pipe or device
+            raise ParameterError("table", f"{path!r} is not a regular file (a pipe, "
+                                          "device or folder cannot be read more than once; "
+                                          "save the table to a file)")
         with open(path, encoding="utf-8-sig", newline="") as fh:
             first = fh.readline()
     except OSError as exc:
