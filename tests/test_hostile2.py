@@ -404,3 +404,24 @@ def test_a_full_standard_output_is_one_line_naming_it(args):
     assert out.returncode == 2, out.stderr
     assert out.stderr.strip().splitlines() == [
         "Error: stdout: cannot write the standard output: No space left on device"]
+
+
+def _entry_points():
+    from granmix import dsmc, md
+    from granmix.theory import relax, steady_state
+
+    mix = Mixture.create([1.0, 2.0], [1.0, 1.0], [1.0, 1.0], 0.9, packing=0.1)
+    return [lambda h: steady_state(mix, h), lambda h: relax(mix, h, [1.0, 1.0]),
+            lambda h: dsmc.simulate(mix, h, particles=200, collisions=2),
+            lambda h: md.simulate(mix, h, particles=200, collisions=2)]
+
+
+@pytest.mark.parametrize("where", range(4), ids=["steady_state", "relax", "dsmc", "md"])
+def test_a_heating_given_by_its_name_is_told_to_give_the_object(where):
+    entry = _entry_points()[where]
+    with pytest.raises(ParameterError, match=r"^heating: give a heating object, not its "
+                                             r"name: WhiteNoise\(\.\.\.\) or heating_from_name"):
+        entry("white-noise")
+    with pytest.raises(ParameterError, match=r"^heating: give a heating object \(WhiteNoise, "
+                                             r".*\), got 3$"):
+        entry(3)

@@ -465,6 +465,24 @@ HEATINGS: dict[str, type[Heating]] = {cls.name: cls for cls in (
     WhiteNoise, FreeCooling, GaussianThermostat, ElasticBath, Tracer, EnergyInput)}
 
 
+def not_a_heating(value, engine: str | None = None, supported=()) -> ParameterError:
+    """The one error for a ``heating`` argument that is not a heating object, or (with
+    ``engine``) not one of the ``supported`` names of that engine: a heating's name
+    given as text is told to give the object instead."""
+    from granmix.mixture import _short
+
+    if isinstance(value, str) and value in HEATINGS:
+        return ParameterError("heating", f"give a heating object, not its name: "
+                                         f"{HEATINGS[value].__name__}(...) or "
+                                         f"heating_from_name({value!r}, ...)")
+    if engine is not None and isinstance(value, Heating):
+        return ParameterError("heating", f"{engine} supports {', '.join(supported)} or None, "
+                                         f"not {value.name!r}")
+    return ParameterError("heating", f"give a heating object "
+                                     f"({', '.join(c.__name__ for c in HEATINGS.values())}), "
+                                     f"got {_short(value)}")
+
+
 def heating_from_name(name: str, **options) -> Heating:
     """Build a heating from its name (``white-noise``, ...) and its options as the
     command line and the sweep specs name them (``noise``, ``temperature``, ``bath``,

@@ -42,7 +42,7 @@ import numpy as np
 
 from granmix.dsmc import _estimators as E
 from granmix.dsmc import _kernels as K
-from granmix.heating import ElasticBath, FreeCooling, WhiteNoise
+from granmix.heating import ElasticBath, FreeCooling, WhiteNoise, not_a_heating
 from granmix.mixture import Mixture, ParameterError
 
 __all__ = ["Replica", "FORMAT", "FORMAT_VERSION", "heating_mode", "split_particles",
@@ -84,9 +84,7 @@ def heating_mode(heating, n_species: int) -> tuple[int, int]:
         return K.MODE_BATH, int(heating.bath)
     if mode is not None:
         return mode, -1
-    name = getattr(heating, "name", type(heating).__name__)
-    raise ParameterError(
-        f"heating: DSMC supports {', '.join(DSMC_HEATINGS)} or None, not {name!r}")
+    raise not_a_heating(heating, "DSMC", DSMC_HEATINGS)
 
 
 def split_particles(fractions: np.ndarray, particles: int) -> np.ndarray:

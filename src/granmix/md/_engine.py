@@ -25,7 +25,7 @@ from granmix.dsmc._engine import (HIST_BINS, HIST_WIDTH, RECORD_STEPS, ReplicaCo
                                   check_initial_temperatures, split_particles,
                                   start_temperatures)
 from granmix.dsmc._engine import Replica as _DSMCReplica
-from granmix.heating import FreeCooling, WhiteNoise, md_heatings
+from granmix.heating import FreeCooling, Heating, WhiteNoise, md_heatings, not_a_heating
 from granmix.md import _kernels as K
 from granmix.mixture import Mixture, ParameterError, close_packing, sphere_volume
 
@@ -79,11 +79,9 @@ def heating_mode(heating) -> int:
     """Kernel mode of the heating; ParameterError('heating: ...') otherwise."""
     if heating is None:
         return K.MODE_NONE
-    name = getattr(heating, "name", type(heating).__name__)
-    if name in MD_HEATINGS:
-        return _MODES[name]
-    raise ParameterError(
-        f"heating: EDMD supports {', '.join(MD_HEATINGS)} or None, not {name!r}")
+    if isinstance(heating, Heating) and heating.name in MD_HEATINGS:
+        return _MODES[heating.name]
+    raise not_a_heating(heating, "EDMD", MD_HEATINGS)
 
 
 def enskog_chi(mixture: Mixture) -> np.ndarray:

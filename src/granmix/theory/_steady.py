@@ -41,7 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from granmix.heating import Heating
+from granmix.heating import Heating, not_a_heating
 from granmix.mixture import Mixture, ParameterError, real_number
 from granmix.theory._balance import binary_loss, collisional_loss, energy_loss, loss_coefficients
 from granmix.theory._sonine import CLOSURE_FORMS
@@ -234,7 +234,7 @@ def check_heating(mixture: Mixture, heating) -> None:
     """Raise ParameterError where ``heating`` cannot act on ``mixture`` (species indices,
     numbers of values); the checks :func:`steady_state` makes before solving."""
     if not isinstance(heating, Heating):
-        raise ParameterError("heating", f"unknown mechanism {heating!r}")
+        raise not_a_heating(heating)
     heating.check(mixture)
 
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from granmix.errors import ParameterError
-from granmix.heating import Heating
+from granmix.heating import Heating, not_a_heating
 from granmix.mixture import Mixture, _short, real_array, real_number
 from granmix.theory._balance import collision_frequency, collisional_loss, temperature_array
 from granmix.theory._sonine import CLOSURE_FORMS
@@ -126,7 +126,7 @@ def relax(mixture: Mixture, heating, initial_temperatures, *, times=None, durati
     if T0.shape != (n,) or np.any(~np.isfinite(T0)) or np.any(T0 <= 0):
         raise ParameterError("initial_temperatures", f"give {n} finite values > 0")
     if not isinstance(heating, Heating):
-        raise ParameterError("heating", f"unknown mechanism {_short(heating)}")
+        raise not_a_heating(heating)
     heating.check(mixture)
     held = heating.held_species(n)
     if held:
