@@ -425,3 +425,14 @@ def test_a_heating_given_by_its_name_is_told_to_give_the_object(where):
     with pytest.raises(ParameterError, match=r"^heating: give a heating object \(WhiteNoise, "
                                              r".*\), got 3$"):
         entry(3)
+
+
+@pytest.mark.parametrize("where", [2, 3], ids=["dsmc", "md"])
+@pytest.mark.parametrize("bad", [3, "", b"ck", ["ck"]], ids=["int", "empty", "bytes", "list"])
+def test_a_checkpoint_that_is_no_path_is_refused_by_both_engines(where, bad):
+    from granmix import dsmc, md
+
+    mix = Mixture.create([1.0, 2.0], [1.0, 1.0], [1.0, 1.0], 0.9, packing=0.1)
+    sim = (dsmc, md)[where - 2].simulate
+    with pytest.raises(ParameterError, match="^checkpoint: give a file path, got "):
+        sim(mix, WhiteNoise(), particles=200, collisions=2, checkpoint=bad)

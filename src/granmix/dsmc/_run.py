@@ -387,7 +387,12 @@ class DSMCResult:
 
 
 def replica_checkpoint_path(checkpoint, replica: int, workers: int) -> Path:
-    """FILE for a single replica; FILE.rK for replica K of several."""
+    """FILE for a single replica; FILE.rK for replica K of several (``checkpoint``
+    a path: ParameterError otherwise; both engines take their paths from here)."""
+    if not isinstance(checkpoint, (str, os.PathLike)) or not str(checkpoint):
+        raise ParameterError("checkpoint", f"give a file path, got {checkpoint!r}"
+                             if isinstance(checkpoint, str) else
+                             f"give a file path, got {type(checkpoint).__name__}")
     path = Path(checkpoint)
     return path if workers == 1 else path.with_name(f"{path.name}.r{replica}")
 
@@ -620,8 +625,6 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
                   float(samples), workers)
     check_config(cfgs[0])  # validate everything here, before any process starts
     check_speed_range(mixture, heating, init)
-    if checkpoint is not None and not isinstance(checkpoint, (str, os.PathLike)):
-        raise ParameterError("checkpoint", f"give a file path, got {type(checkpoint).__name__}")
     paths = [None if checkpoint is None else replica_checkpoint_path(checkpoint, k, workers)
              for k in range(workers)]
     locks = [_checkpoint_lock(path, cfg, resume, force) for path, cfg in zip(paths, cfgs)
