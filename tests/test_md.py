@@ -54,6 +54,71 @@ def test_lattice_start_reaches_high_packing_without_overlap(dim, phi, mass, diam
     assert vol / rep.volume == pytest.approx(phi, rel=1e-12)
 
 
+#: mixtures of very different sizes that no lattice fits (one spacing cannot suit
+#: both sizes): (dim, packing, diameters, number densities)
+UNLATTICED = [(3, 0.3, [1.0, 0.2], [1.0, 20.0]), (3, 0.45, [1.0, 0.5], [1.0, 8.0]),
+              (2, 0.6, [1.0, 0.2], [1.0, 10.0]), (3, 0.3, [1.0, 0.3, 0.1], [1.0, 4.0, 30.0])]
+
+
+def _all_pairs_gap(pos, rad, box, dim):
+    """Smallest (r_ij - sigma_ij) / sigma_ij over every pair, periodic images by
+    the nearest-image rule (the box is at least 3 diameters wide): brute force."""
+    d = pos[:, None, :dim] - pos[None, :, :dim]
+    d -= box * np.round(d / box)
+    r = np.sqrt(np.sum(d * d, axis=2))
+    sig = rad[:, None] + rad[None, :]
+    gap = r / sig - 1.0
+    np.fill_diagonal(gap, np.inf)
+    return float(gap.min())
+
+
+@pytest.mark.parametrize("dim,phi,diameter,density", UNLATTICED)
+def test_a_mixture_no_lattice_fits_starts_pushed_apart(dim, phi, diameter, density):
+    """The start where every lattice overlaps: random positions pushed apart
+    (docs/md.md, Start), checked by brute force over all pairs: no overlap (the
+    margin kept), the exact packing, positions in the box, the same start from
+    the same seed and another from another seed."""
+    from granmix.md import _engine as EN
+
+    mass = [x ** dim for x in diameter]
+    mix = Mixture.create(mass, diameter, density, 0.9, dim=dim, packing=phi)
+    n = 1200 if dim == 3 else 800
+    rep = _replica(mix, particles=n)
+    counts, rad = rep.counts_per_species, 0.5 * np.asarray(diameter)
+    seq = EN._start_seeds(rep.config)[1]
+    pos, pushed = EN._start(counts, rep.diameter, rep.box, dim, seq)
+    assert pushed  # no lattice fitted
+    rads = np.repeat(rad, counts)
+    assert _all_pairs_gap(pos, rads, rep.box, dim) > 0.9 * EN.PUSH_MARGIN
+    assert np.all((pos[:, :dim] >= 0) & (pos[:, :dim] < rep.box)) and np.all(pos[:, dim:] == 0)
+    start = rep.pv[:, :3] + rep.pv[:, 3:6] * (rep.clock[0] - rep.pv[:, 6:7])
+    assert _all_pairs_gap(start, rep.pv[:, 7], rep.box, dim) > 0.9 * EN.PUSH_MARGIN
+    vol = float(np.sum(math.pi ** (dim / 2) / math.gamma(dim / 2 + 1) * rep.pv[:, 7] ** dim))
+    assert vol / rep.volume == pytest.approx(phi, rel=1e-12)
+    again, _ = EN._start(counts, rep.diameter, rep.box, dim, EN._start_seeds(rep.config)[1])
+    assert np.array_equal(again, pos)
+    other = _replica(mix, particles=n, seed=2)
+    assert not np.array_equal(np.sort(other.pv[:, 0]), np.sort(rep.pv[:, 0]))
+    # and the dynamics from there: no overlap at any step
+    while not rep.done:
+        rep.advance(4)
+        assert rep.min_gap() > -1e-9
+
+
+def test_push_apart_gives_up_where_no_packing_exists():
+    from granmix.md._engine import push_apart
+
+    rng = np.random.default_rng(1)
+    rad = np.full(200, 0.5)
+    box = (200 * math.pi / 6 / 0.9) ** (1 / 3)  # packing 0.9, beyond close packing
+    assert push_apart(rad, box, 3, rng, evaluations=300) is None
+    assert push_apart(rad, box, 3, rng, evaluations=0) is None
+    # and below it, a start without overlap (the margin kept)
+    box = (200 * math.pi / 6 / 0.3) ** (1 / 3)
+    pos = push_apart(rad, box, 3, rng, margin=0.05)
+    assert _all_pairs_gap(pos, rad, box, 3) >= 0.05 - 1e-9
+
+
 @pytest.mark.parametrize("dim,phi,mass,diameter", [
     (3, 0.45, [1.0, 0.216], [1.0, 0.6]), (3, 0.05, [1.0], [1.0]), (2, 0.6, [1.0, 4.0], [1.0, 2.0])])
 def test_pair_sampling_against_all_pairs(dim, phi, mass, diameter):
@@ -189,8 +254,11 @@ def test_simulate_validates_without_building_a_replica(monkeypatch):
         raise AssertionError("a replica was built to validate")
 
     monkeypatch.setattr(run, "Replica", no_replica)
+    import granmix.md._engine as EN
+
+    monkeypatch.setattr(EN, "PUSH_EVALUATIONS", 0)  # the start's last route fails
     mix = Mixture.create([1.0, 8.0], [1.0, 0.5], [1.0, 3.0], 1.0, dim=2, packing=0.7)
-    with pytest.raises(ParameterError, match="^packing: no lattice start"):
+    with pytest.raises(ParameterError, match="^packing: no start without overlaps"):
         simulate(mix, None, particles=500)
     with pytest.raises(ParameterError, match="^initial_temperatures:"):
         simulate(Mixture.binary(2.0, restitution=0.9, packing=0.1), None, particles=400,

@@ -116,16 +116,39 @@ def enskog_pair_rates(counts, volume: float, mass, diameter, temps, dim: int,
 
 
 def lattice(counts, diameter, box: float, dim: int, seed_seq) -> np.ndarray:
-    """Overlap-free start: (N, 3) positions (z = 0 in 2D) on a lattice, species
-    given in order of ``counts``.
+    """Overlap-free start: (N, 3) positions (z = 0 in 2D), species given in
+    order of ``counts``.
 
     Tried in turn: the simple cubic (square) lattice of ceil(N^(1/d)) sites a
     side; the same with an even side, the larger particles on the sites of
     even parity (a rock-salt arrangement, so that unlike neighbours meet at
     the lattice spacing and like ones at sqrt(2) times it); in 3D the fcc
-    lattice.  Sites are drawn at random (``seed_seq``).  ParameterError if none fits.
+    lattice; where no lattice fits (a mixture of very different sizes: one
+    spacing cannot suit both), random positions pushed apart
+    (:func:`push_apart`).  Sites and positions are drawn at random
+    (``seed_seq``).  ParameterError if none of these gives a start without
+    overlaps.
     """
     counts = np.asarray(counts, dtype=np.int64)
+    key = (counts.tobytes(), np.asarray(diameter, dtype=float).tobytes(), float(box), dim,
+           repr(seed_seq.entropy), tuple(seed_seq.spawn_key))
+    if _LAST_START.get("key") == key:  # the validation's start, made again by the replica
+        return _LAST_START["pos"].copy()
+    pos, pushed = _start(counts, diameter, box, dim, seed_seq)
+    if pushed:
+        _LAST_START.clear()
+        _LAST_START.update(key=key, pos=pos.copy())
+    return pos
+
+
+#: the last start made by pushing particles apart (check_config makes the start
+#: to validate it and the replica then needs the same one; this takes seconds,
+#: a lattice milliseconds)
+_LAST_START: dict = {}
+
+
+def _start(counts, diameter, box: float, dim: int, seed_seq):
+    """(positions, whether they were pushed apart): see :func:`lattice`."""
     n = int(counts.sum())
     sp = np.repeat(np.arange(len(counts)), counts)
     rad = 0.5 * np.asarray(diameter, dtype=float)[sp]
@@ -154,10 +177,101 @@ def lattice(counts, diameter, box: float, dim: int, seed_seq) -> np.ndarray:
         pos = np.zeros((n, 3))
         pos[order, :dim] = (sites[:n] + 0.25) * h
         if _min_gap(pos, rad, box, dim) > 1e-9:
-            return pos
+            return pos, False
+    pos = np.zeros((n, 3))
+    pushed = push_apart(rad, box, dim, rng)
+    if pushed is not None:
+        pos[:, :dim] = pushed
+        if _min_gap(pos, rad, box, dim) > 1e-9:
+            return pos, True
     raise ParameterError(
-        f"packing: no lattice start without overlaps was found for these {n} particles "
-        "(try a lower packing fraction or another particle number)")
+        f"packing: no start without overlaps was found for these {n} particles (no "
+        f"lattice fits, and random positions pushed apart in {PUSH_EVALUATIONS} energy "
+        "evaluations still overlap); try a lower packing fraction or another particle number")
+
+
+#: the most energy evaluations of push_apart, and the margin it keeps between
+#: particles (a fraction of the contact distance)
+PUSH_EVALUATIONS = 20000
+PUSH_MARGIN = 0.02
+
+
+def push_apart(rad, box: float, dim: int, rng, evaluations: int | None = None,
+               margin: float = PUSH_MARGIN):
+    """(N, dim) positions in the periodic box [0, box)^dim where no two particles
+    of radii ``rad`` overlap, or None if none was found in ``evaluations``
+    (default PUSH_EVALUATIONS) evaluations of the energy.
+
+    Uniform random positions (``rng``), then the harmonic overlap energy
+    sum (1 - r_ij / s_ij)^2 over the pairs closer than s_ij = (1 + margin)
+    (r_i + r_j) minimized by L-BFGS (:func:`scipy.optimize.minimize`) down to
+    zero: the soft-sphere route to an overlap-free packing used in jamming
+    studies (O'Hern et al. 2003), which converges below random close packing;
+    the margin leaves every pair a gap of about ``margin`` times its contact
+    distance.  The pairs of each two radii are found by periodic k-d trees
+    (:class:`scipy.spatial.cKDTree`) at their own contact distance (not the
+    largest one: a mixture of very different sizes has many small particles
+    within the large ones' reach), in sorted order: the result is a function
+    of the seed."""
+    from scipy.optimize import minimize
+    from scipy.spatial import cKDTree
+
+    evaluations = PUSH_EVALUATIONS if evaluations is None else evaluations
+    if evaluations < 1:
+        return None
+    rad = np.asarray(rad, dtype=float)
+    n = rad.shape[0]
+    sizes = np.unique(rad)
+    groups = [np.flatnonzero(rad == a) for a in sizes]
+
+    def wrapped(x):
+        y = x.reshape(n, dim) % box
+        y[y >= box] = 0.0  # a value that rounds to box
+        return y
+
+    def close_pairs(y):
+        trees = [cKDTree(y[g], boxsize=box) for g in groups]
+        found = []
+        for a in range(len(groups)):
+            for b in range(a, len(groups)):
+                cut = (sizes[a] + sizes[b]) * (1.0 + margin)
+                if a == b:
+                    p = trees[a].query_pairs(cut, output_type="ndarray")
+                    if len(p):
+                        found.append(groups[a][p])
+                else:
+                    m = trees[a].sparse_distance_matrix(trees[b], cut, output_type="ndarray")
+                    if len(m):
+                        found.append(np.stack([groups[a][m["i"]], groups[b][m["j"]]], axis=1))
+        if not found:
+            return np.zeros((0, 2), dtype=np.int64)
+        pairs = np.sort(np.concatenate(found), axis=1)
+        return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+
+    def energy(x):
+        y = wrapped(x)
+        pairs = close_pairs(y)
+        grad = np.zeros((n, dim))
+        i, j = pairs[:, 0], pairs[:, 1]
+        d = y[j] - y[i]
+        d -= box * np.round(d / box)
+        r = np.sqrt(np.sum(d * d, axis=1))
+        sig = (rad[i] + rad[j]) * (1.0 + margin)
+        close = (r < sig) & (r > 0.0)
+        i, j, d, r, sig = i[close], j[close], d[close], r[close], sig[close]
+        over = 1.0 - r / sig
+        # dE/dx_j = -2 (1 - r/s) / s * d / r, and the opposite for x_i
+        f = (-2.0 * over / (sig * r))[:, None] * d
+        np.add.at(grad, j, f)
+        np.add.at(grad, i, -f)
+        return float(np.sum(over * over)), grad.ravel()
+
+    x0 = (rng.random((n, dim)) * box).ravel()
+    res = minimize(energy, x0, jac=True, method="L-BFGS-B",
+                   options={"maxfun": evaluations, "maxiter": evaluations, "ftol": 0.0,
+                            "gtol": 0.0, "maxcor": 20})
+    y = wrapped(res.x)
+    return y if energy(y.ravel())[0] == 0.0 else None
 
 
 def default_skin(counts, diameter, volume: float, dim: int, neighbours: float) -> float:
