@@ -444,3 +444,50 @@ def test_event_tree_against_sorting(n, ties):
     np.testing.assert_array_equal(np.sort(order), np.flatnonzero(np.isfinite(keys)))
     np.testing.assert_array_equal(keys[order], out)
     assert tk[K.ROOT] == np.inf  # then no event is left
+
+
+def test_list_capacity_bounds_the_spheres_around_the_largest():
+    """list_capacity: K.CAP where the discs-on-a-sphere bound fits (the bound is
+    12.9 for equal spheres, at least the kissing number 12), growing as the
+    square of (R + r) / r for a small r (a closed form of its own)."""
+    from granmix.md._engine import list_capacity
+
+    assert list_capacity([1.0]) == list_capacity([1.0, 0.6]) == K.CAP
+    caps = [list_capacity([1.0, r]) for r in (0.5, 0.33, 0.25, 0.1)]
+    assert caps == sorted(caps) and caps[0] > K.CAP and all(c % 4 == 0 for c in caps)
+    for r in (0.25, 0.1):
+        bound = math.pi / math.sqrt(12) * 4 * ((0.5 + 0.5 * r) / (0.5 * r)) ** 2
+        assert bound + 8 <= list_capacity([1.0, r]) < bound + 12
+    assert math.pi / math.sqrt(12) * 4 * 2 ** 2 >= 12  # equal spheres: the kissing number
+
+
+def test_dense_mixture_of_very_different_sizes_keeps_its_lists(monkeypatch):
+    """Diameters 1 and 0.25, equal volumes, packing 0.45 (neighbour lists): no list
+    overflows and no pair overlaps with the capacity of list_capacity; with the
+    28 places of a mixture of comparable sizes a list overflowed (the run stops)."""
+    import granmix.md._engine as EN
+
+    mix = Mixture.create([1.0, 0.25 ** 3], [1.0, 0.25], [1.0, 20.0], 1.0, packing=0.45)
+    rep = _replica(mix, particles=2500, collisions=4.0, step=0.5)
+    assert rep.lists and rep.nbr.shape[1] == EN.list_capacity([1.0, 0.25])
+    while not rep.done:
+        rep.advance(2)
+        assert rep.min_gap() > -1e-9
+    assert int(rep.tally[K.T_OVERFLOW]) == 0 and int(rep.nn.max()) > K.CAP - 2
+    monkeypatch.setattr(EN, "list_capacity", lambda diameter: K.CAP)
+    rep = _replica(mix, particles=2500, collisions=4.0, step=0.5)
+    with pytest.raises(RuntimeError, match="neighbour list outgrew its 28 places"):
+        while not rep.done:
+            rep.advance(2)
+
+
+def test_the_memory_estimate_counts_the_longer_lists_and_the_push():
+    from granmix.md._engine import PUSH_HISTORY, list_capacity
+    from granmix.md._run import memory_estimate
+
+    even = Mixture.create([1.0, 1.0], [1.0, 1.0], [1.0, 1.0], 1.0, packing=0.3)
+    odd = Mixture.create([1.0, 0.001], [1.0, 0.1], [1.0, 1.0], 1.0, packing=0.3)
+    n = 10_000
+    extra = memory_estimate(odd, n, 10, 1, 1.0)[0] - memory_estimate(even, n, 10, 1, 1.0)[0]
+    lists = 8 * (list_capacity([1.0, 0.1]) - K.CAP)
+    assert extra == pytest.approx(n * (lists + 8 * 3 * (2 * PUSH_HISTORY + 6)))

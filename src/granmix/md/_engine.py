@@ -194,6 +194,8 @@ def _start(counts, diameter, box: float, dim: int, seed_seq):
 #: particles (a fraction of the contact distance)
 PUSH_EVALUATIONS = 20000
 PUSH_MARGIN = 0.02
+#: the pairs of vectors L-BFGS keeps (its memory: 2 x PUSH_HISTORY x N x d numbers)
+PUSH_HISTORY = 20
 
 
 def push_apart(rad, box: float, dim: int, rng, evaluations: int | None = None,
@@ -269,9 +271,34 @@ def push_apart(rad, box: float, dim: int, rng, evaluations: int | None = None,
     x0 = (rng.random((n, dim)) * box).ravel()
     res = minimize(energy, x0, jac=True, method="L-BFGS-B",
                    options={"maxfun": evaluations, "maxiter": evaluations, "ftol": 0.0,
-                            "gtol": 0.0, "maxcor": 20})
+                            "gtol": 0.0, "maxcor": PUSH_HISTORY})
     y = wrapped(res.x)
     return y if energy(y.ravel())[0] == 0.0 else None
+
+
+def list_capacity(diameter) -> int:
+    """Places of each neighbour list (3D): K.CAP where that holds every
+    neighbour a particle can have, otherwise about as many as the smallest
+    spheres that fit side by side around the largest one.
+
+    A list does not grow by the skin alone: a small particle next to a large one
+    whose list is full must join it once it has come within the large one's
+    reach.  The centres of the small spheres (radius r) touching or nearly
+    touching a large one (radius R) lie on the sphere of radius R + r; at most
+    about 0.9069 x 4 pi (R + r)^2 / (pi r^2) fit there (the densest packing of
+    discs, pi / sqrt(12), on that surface; 12.9 for equal spheres against the
+    kissing number 12, 26 for diameters 1 and 0.6, 90 for 1 and 0.25), and the
+    skins are thin against r (the default skin holds about 8 neighbours).
+    Measured with 28 places (6,000 particles, equal volumes of the two sizes):
+    no overflow for diameters 1 and 0.33 at packing 0.45 (lists of at most
+    28), an overflow for 1 and 0.25 or less."""
+    dia = np.asarray(diameter, dtype=float)
+    big, small = 0.5 * float(dia.max()), 0.5 * float(dia.min())
+    q = min((big + small) / small, 1e4)  # finite for any diameters (the run is sized later)
+    around = math.pi / math.sqrt(12.0) * 4.0 * q * q
+    if around <= K.CAP - 2:
+        return K.CAP
+    return 4 * int(math.ceil((around + 8.0) / 4.0))  # and a margin, in groups of 4
 
 
 def default_skin(counts, diameter, volume: float, dim: int, neighbours: float) -> float:
@@ -544,7 +571,7 @@ class Replica:
         # the arrays of the scheme not used are empty
         nl, ncl = (n, 0) if self.lists else (0, n)
         self.ctr = np.zeros((nl, 4))  # shell centre and reach (radius + skin)
-        self.nbr = np.zeros((nl, K.CAP), dtype=np.int32)
+        self.nbr = np.zeros((nl, list_capacity(self.diameter)), dtype=np.int32)
         self.nn = np.zeros(nl, dtype=np.int32)
         self.cand_t = np.zeros(ncl)
         self.cand_p = np.zeros(ncl, dtype=np.int32)
@@ -598,7 +625,7 @@ class Replica:
     def _check_lists(self):
         if self.tally[K.T_OVERFLOW] > 0:
             raise RuntimeError(
-                f"EDMD: a neighbour list outgrew its {K.CAP} places (a defect of the engine; "
+                f"EDMD: a neighbour list outgrew its {self.nbr.shape[1]} places (a defect of the engine; "
                 "the run stopped)")
 
     def min_gap(self) -> float:

@@ -47,10 +47,11 @@ KICK = -1
 CROSS = -2
 NONE = -9
 SHELL = -20
-#: neighbour-list capacity per particle, and the size past which a list does
-#: not grow (the skin shrinks instead; the margin absorbs rounding)
+#: neighbour-list capacity per particle of a mixture of comparable sizes (the
+#: width of ``nbr``, larger for very different sizes: ``list_capacity``); a list
+#: does not grow past the capacity less 2 (the skin shrinks instead; the margin
+#: absorbs rounding)
 CAP = 28
-SOFT = CAP - 2
 INF = np.inf
 #: levels of the event tree searched for the next event's particle (prefetch)
 LOOK = 5
@@ -543,6 +544,8 @@ def _reshell(i, pv, ctr, nbr, nn, cell, head, nxt, prv, g, ig, sj, sd, tally):
     L0, L1, L2 = g[0], g[1], g[2]
     s0 = g[6]
     eps = g[7]
+    cap = nbr.shape[1]
+    soft = cap - 2
     for k in range(3):
         x = _into_box(pv[i, k], g[k])
         pv[i, k] = x
@@ -598,18 +601,18 @@ def _reshell(i, pv, ctr, nbr, nn, cell, head, nxt, prv, g, ig, sj, sd, tally):
                         d2 = dx * dx + dy * dy + dz * dz
                         if d2 < lim * lim:
                             d = math.sqrt(d2) - ri - ctr[j, 3]
-                            if nn[j] >= SOFT and d >= 2.0 * eps and d - eps < s:
+                            if nn[j] >= soft and d >= 2.0 * eps and d - eps < s:
                                 s = d - eps  # j's list is full: keep clear of it
                             sj[nc] = j
                             sd[nc] = d
                             nc += 1
                     j = nxt[j]
-    while True:  # at most SOFT neighbours (the skin shrinks otherwise)
+    while True:  # at most soft neighbours (the skin shrinks otherwise)
         m = 0
         for q in range(nc):
             if sd[q] < s + eps:
                 m += 1
-        if m <= SOFT or s <= eps:
+        if m <= soft or s <= eps:
             break
         s *= 0.8
     if s < s0:
@@ -618,7 +621,7 @@ def _reshell(i, pv, ctr, nbr, nn, cell, head, nxt, prv, g, ig, sj, sd, tally):
     for q in range(nc):
         if sd[q] < s + eps:
             j = sj[q]
-            if nn[i] >= CAP or nn[j] >= CAP:
+            if nn[i] >= cap or nn[j] >= cap:
                 tally[T_OVERFLOW] += 1
                 continue
             nbr[i, nn[i]] = j

@@ -19,7 +19,7 @@ from granmix.dsmc._run import (PROCESS_BYTES, _check_memory, _check_number, _che
                                stationarity)
 from granmix.md import _kernels as K
 from granmix.md._engine import (FORMAT, FORMAT_VERSION, GR_BINS, GR_WIDTH, Config, Replica,
-                                check_config,
+                                PUSH_HISTORY, check_config, list_capacity,
                                 checkpoint_header, old_format_message,
                                 record_columns)
 from granmix.mixture import Mixture, ParameterError, real_array, sphere_volume
@@ -168,6 +168,18 @@ def _summary(rep: Replica) -> dict:
 BYTES_PER_PARTICLE = 512
 
 
+def _extra_bytes(mixture) -> float:
+    """Bytes per particle beyond BYTES_PER_PARTICLE for a mixture of very different
+    sizes: the longer neighbour lists (3D, ``list_capacity``; twice, for the
+    spatial sort's copy) and the L-BFGS history of a start pushed apart
+    (``push_apart``, where the diameters differ)."""
+    dia = np.asarray(mixture.diameter, dtype=float)
+    extra = 8.0 * (list_capacity(dia) - K.CAP) if mixture.dim == 3 else 0.0
+    if dia.max() > dia.min():
+        extra += 8.0 * mixture.dim * (2 * PUSH_HISTORY + 6)
+    return extra
+
+
 def memory_estimate(mixture, particles, collisions, burn_in, step, samples=1.0,
                     workers=1) -> tuple[float, float]:
     """(bytes, steps): memory of an EDMD run of ``workers`` replicas, and steps per replica.
@@ -184,7 +196,7 @@ def memory_estimate(mixture, particles, collisions, burn_in, step, samples=1.0,
                      + RECORD_STEPS * (width + 2 * ns + 1 + 6 + 2 * ns + ns * ns))
     with np.errstate(over="ignore"):
         steps = (float(burn_in) + float(collisions)) / float(step) + 2.0
-        per = float(particles) * BYTES_PER_PARTICLE + records
+        per = float(particles) * (BYTES_PER_PARTICLE + _extra_bytes(mixture)) + records
         per += PROCESS_BYTES if workers > 1 else 0.0
     return per * workers, steps
 
@@ -241,6 +253,7 @@ resume, progress, samples, initial_temperatures :
                    samples=float(samples), seed=seed, replica=k, initial_temperatures=init,
                    kicks=float(kicks), tc=float(tc), recenter=float(recenter))
             for k in range(workers)]
+    check_speed_range(mixture, heating, init)  # before the sizing, which reads the sizes
     # memory independent of the run length: refused only for its particles and
     # workers, or for more steps or collisions than can be counted
     _check_memory(mixture, particles, float(collisions) / workers, burn, float(step),
@@ -250,7 +263,6 @@ resume, progress, samples, initial_temperatures :
     if not events < 2.0**62:
         raise ParameterError("collisions", f"{events:.3g} collisions per replica cannot be "
                                            "counted (at most 2^62); use a shorter run")
-    check_speed_range(mixture, heating, init)
     check_config(cfgs[0], start=True)  # everything, before any process starts
     paths = [None if checkpoint is None else replica_checkpoint_path(checkpoint, k, workers)
              for k in range(workers)]
