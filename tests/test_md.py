@@ -491,3 +491,24 @@ def test_the_memory_estimate_counts_the_longer_lists_and_the_push():
     extra = memory_estimate(odd, n, 10, 1, 1.0)[0] - memory_estimate(even, n, 10, 1, 1.0)[0]
     lists = 8 * (list_capacity([1.0, 0.1]) - K.CAP)
     assert extra == pytest.approx(n * (lists + 8 * 3 * (2 * PUSH_HISTORY + 6)))
+
+
+def test_homogeneity_indices_of_a_mixture_far_from_equipartition():
+    """White noise on diameters 1 and 0.2, masses 1 and 0.008 (20 small per large,
+    packing 0.3): T1/T2 is about 14, a homogeneous state.  The flow index is
+    scaled by the mass-weighted temperature sum m_i T_i / sum m_i (a cell's
+    momentum variance), the density index by the variance of independent
+    particles' volumes: both about 1 or less.  Scaled by the number-weighted
+    temperature and the cell counts (the indices for one size) they read about
+    8 and 2, and in larger boxes flagged such states as clusters."""
+    mix = Mixture.create([1.0, 0.008], [1.0, 0.2], [1.0, 20.0], 0.9, packing=0.3)
+    res = simulate(mix, WhiteNoise(), particles=2000, collisions=20, burn_in=10, seed=3)
+    assert res.temperature_ratio > 10
+    flow, dens = res.structure.flow_index, res.structure.density_index
+    assert 0.5 < flow < 1.5 and 0.2 < dens < 1.5 and res.homogeneous
+    t = np.asarray(res.temperatures)
+    counts = np.array([2000 / 21, 2000 * 20 / 21])
+    masses = np.array([1.0, 0.008])
+    by_mass = np.sum(counts * masses * t) / np.sum(counts * masses)
+    by_number = np.sum(counts * t) / np.sum(counts)
+    assert flow * by_mass / by_number > 3  # what the number-weighted scale read

@@ -765,12 +765,18 @@ def _snapshot(pv, species, mass, ns, dim, out_T, out_q, ucom):
 @njit(cache=True, fastmath=FAST, error_model="numpy")
 def _coarse(pv, t, g, dim, m, mass, species, temp_mix):
     """Homogeneity indices on an m^d coarse grid at time t: the kinetic energy
-    of the coarse-grained flow over its equipartition value (1 when
-    homogeneous) and the variance-to-mean ratio of the cell counts."""
+    of the coarse-grained flow over its value for independent particles (1
+    when homogeneous; ``temp_mix`` the mass-weighted mean temperature
+    sum m_i T_i / sum m_i, as a cell's momentum has the variance d sum m_i T_i,
+    whatever the species' temperatures), and the variance of the cells' solid
+    volumes over its value for independent particles, sum v_i^2 / cells (the
+    variance-to-mean ratio of the cell counts for one size; volumes, so that a
+    large particle, which excludes many small ones, weighs as much as them)."""
     ncell = m ** dim
     cm = np.zeros(ncell)
     cn = np.zeros(ncell)
     cp = np.zeros((ncell, 3))
+    vsq = 0.0
     n = pv.shape[0]
     for i in range(n):
         idx = 0
@@ -783,8 +789,10 @@ def _coarse(pv, t, g, dim, m, mass, species, temp_mix):
                 ck = m - 1
             idx = idx * m + ck
         mi = mass[species[i]]
+        vi = pv[i, 7] ** dim  # the particle's volume, up to a constant
         cm[idx] += mi
-        cn[idx] += 1.0
+        cn[idx] += vi
+        vsq += vi * vi
         for k in range(dim):
             cp[idx, k] += mi * pv[i, 3 + k]
     ptot = np.zeros(3)
@@ -802,12 +810,14 @@ def _coarse(pv, t, g, dim, m, mass, species, temp_mix):
                 w = cp[c, k] - cm[c] * ptot[k] / mt
                 eflow += w * w / (2.0 * cm[c])
     flow = eflow / (0.5 * dim * temp_mix * max(filled - 1, 1))
-    mean = n / ncell
+    mean = 0.0
+    for c in range(ncell):
+        mean += cn[c]
+    mean /= ncell
     var = 0.0
     for c in range(ncell):
         var += (cn[c] - mean) ** 2
-    var /= ncell
-    return flow, var / mean
+    return flow, var / vsq
 
 
 @njit(cache=True, fastmath=FAST, error_model="numpy")
@@ -1174,11 +1184,17 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
         for s in range(ns):
             rec_T[ks, s] = outT[s]
             rec_q[ks, s] = outq[s]
-        # mixture temperature (number weighted)
+        # mixture temperature (number weighted), and the mass-weighted one,
+        # sum m_i T_i / sum m_i (the flow index's scale, see _coarse)
         tmix = 0.0
+        tflow = 0.0
+        mtot = 0.0
         for i in range(n):
             tmix += outT[species[i]]
+            tflow += mass[species[i]] * outT[species[i]]
+            mtot += mass[species[i]]
         tmix /= n
+        tflow /= mtot
         rec_t[ks] = t
         rec_vir[ks] = vir[0]
         for a in range(ns):
@@ -1187,7 +1203,7 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
         rec_T0[ks] = clock[1]
         flow = dens = 0.0  # the indices are averaged over the late steps only
         if kstep >= ipar[9]:
-            flow, dens = _coarse(pv, t, g, dim, ipar[5], mass, species, tmix)
+            flow, dens = _coarse(pv, t, g, dim, ipar[5], mass, species, tflow)
         rec_flow[ks] = flow
         rec_dens[ks] = dens
         if ipar[4] != 0 and kstep >= ipar[2]:

@@ -44,9 +44,9 @@ def default_kicks(mixture: Mixture) -> float:
     """The ``kicks`` that :func:`simulate` takes when none is given."""
     loss = float(np.max(1.0 - np.asarray(mixture.restitution, dtype=float) ** 2))
     return min(8.0, max(1.0, KICKS_PER_LOSS * loss))
-#: a homogeneity index (coarse-grained flow energy over equipartition, or
-#: cell-count variance over mean) above this over the last half of the
-#: production marks the state inhomogeneous
+#: a homogeneity index (coarse-grained flow energy, or the variance of the
+#: cells' solid volumes, each over its value for independent particles) above
+#: this over the last half of the production marks the state inhomogeneous
 HOMOGENEITY_LIMIT = 3.0
 
 
