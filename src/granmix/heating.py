@@ -24,7 +24,7 @@ import numpy as np
 
 from granmix.errors import ParameterError
 from granmix._labels import warn_renamed
-from granmix.mixture import real_array, real_number
+from granmix.mixture import _short, real_array, real_number
 
 __all__ = ["Heating", "WhiteNoise", "FreeCooling", "GaussianThermostat", "ElasticBath",
            "Tracer", "EnergyInput", "HEATINGS", "heating_from_name", "option_names",
@@ -469,8 +469,6 @@ def not_a_heating(value, engine: str | None = None, supported=()) -> ParameterEr
     """The one error for a ``heating`` argument that is not a heating object, or (with
     ``engine``) not one of the ``supported`` names of that engine: a heating's name
     given as text is told to give the object instead."""
-    from granmix.mixture import _short
-
     if isinstance(value, str) and value in HEATINGS:
         return ParameterError("heating", f"give a heating object, not its name: "
                                          f"{HEATINGS[value].__name__}(...) or "

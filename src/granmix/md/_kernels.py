@@ -1184,17 +1184,11 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
         for s in range(ns):
             rec_T[ks, s] = outT[s]
             rec_q[ks, s] = outq[s]
-        # mixture temperature (number weighted), and the mass-weighted one,
-        # sum m_i T_i / sum m_i (the flow index's scale, see _coarse)
+        # mixture temperature (number weighted)
         tmix = 0.0
-        tflow = 0.0
-        mtot = 0.0
         for i in range(n):
             tmix += outT[species[i]]
-            tflow += mass[species[i]] * outT[species[i]]
-            mtot += mass[species[i]]
         tmix /= n
-        tflow /= mtot
         rec_t[ks] = t
         rec_vir[ks] = vir[0]
         for a in range(ns):
@@ -1203,7 +1197,13 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
         rec_T0[ks] = clock[1]
         flow = dens = 0.0  # the indices are averaged over the late steps only
         if kstep >= ipar[9]:
-            flow, dens = _coarse(pv, t, g, dim, ipar[5], mass, species, tflow)
+            # the flow index's scale: the mass-weighted temperature (see _coarse)
+            tflow = 0.0
+            mtot = 0.0
+            for i in range(n):
+                tflow += mass[species[i]] * outT[species[i]]
+                mtot += mass[species[i]]
+            flow, dens = _coarse(pv, t, g, dim, ipar[5], mass, species, tflow / mtot)
         rec_flow[ks] = flow
         rec_dens[ks] = dens
         if ipar[4] != 0 and kstep >= ipar[2]:
