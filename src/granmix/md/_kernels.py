@@ -551,12 +551,16 @@ def _reshell(i, pv, ctr, nbr, nn, cell, head, nxt, prv, g, ig, sj, sd, tally):
         pv[i, k] = x
         ctr[i, k] = x
     for q in range(nn[i]):
-        j = nbr[i, q]
+        j = np.uint64(nbr[i, q])
         m = nn[j] - 1
-        for r in range(m + 1):
-            if nbr[j, r] == i:
-                nbr[j, r] = nbr[j, m]
-                break
+        # i's place in j's list: a search over the whole row without a branch
+        # (the entries past the list's end left out), which the compiler
+        # vectorizes; a loop that stops at i mispredicts its exit
+        at = -1
+        for r in range(cap):
+            at = max(at, r if (nbr[j, r] == i) & (r <= m) else -1)
+        if at >= 0:  # always (the lists are symmetric)
+            nbr[j, np.uint64(at)] = nbr[j, np.uint64(m)]
         nn[j] = m
     nn[i] = 0
     cx = _cell_xyz(ctr[i, 0], g, ig, 0)
