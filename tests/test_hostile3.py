@@ -500,3 +500,63 @@ def test_explorer_refuses_curves_it_cannot_draw(query, field, words):
                 assert list(errors) == [field] and words in errors[field]
             else:
                 assert words in body and len(body.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("engine", ["dsmc", "md"])
+def test_a_step_past_a_quarter_of_the_production_is_refused_before_running(engine):
+    # a step of 1e10 collisions per particle ran for ever in EDMD (one step of it,
+    # for a run of 12), only to report that the run was too short
+    from granmix.dsmc import simulate as dsmc
+    from granmix.md import simulate as md
+
+    mix = Mixture.create([1.0, 2.0], restitution=0.9, packing=0.1, correlation="bmcsl")
+    sim = md if engine == "md" else dsmc
+    for step, workers in ((1e10, 1), (3.5, 1), (2.0, 2)):
+        refused("step", lambda: sim(mix, WhiteNoise(), particles=200, collisions=12,
+                                    burn_in=1, step=step, workers=workers))
+    res = sim(mix, WhiteNoise(), particles=200, collisions=12, burn_in=1, step=3.0)
+    assert res.temperatures.shape == (2,)  # a quarter of the production: 4 batch means
+
+
+def test_more_workers_than_can_be_made_are_refused_before_they_are_made():
+    from granmix.md import simulate
+
+    mix = Mixture.create([1.0, 2.0], restitution=0.9, packing=0.1, correlation="bmcsl")
+    refused("workers", lambda: simulate(mix, WhiteNoise(), particles=200, collisions=12,
+                                        workers=10**20))
+
+
+def test_packing_in_many_dimensions_names_the_packing():
+    # the unit ball's volume underflows beyond d = 340: infinite densities before
+    refused("packing", lambda: Mixture.create([1.0, 2.0], restitution=0.9, dim=400,
+                                              packing=0.1))
+    refused("packing", lambda: Mixture.create([1.0, 2.0], [1.0, 1e200], restitution=0.9,
+                                              dim=30, packing=0.1))
+    mix = Mixture.create([1.0, 2.0], restitution=0.9, dim=30, packing=0.1)
+    assert mix.packing == pytest.approx(0.1, rel=1e-12)
+
+
+def test_md_command_names_the_dimension_before_the_packing():
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "granmix", "md", "--mass", "1", "2",
+                          "--alpha", "0.9", "--dim", "400", "--packing", "0.1"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == ["Error: dim: EDMD needs d = 2 or 3, got 400"]
+
+
+def test_md_white_noise_without_dissipation_has_no_steady_state():
+    # EDMD measured a ratio (0.94, success True) where DSMC says no steady state
+    from granmix.errors import NoSteadyStateError
+    from granmix.md import simulate
+
+    mix = Mixture.create([1.0, 2.0], restitution=1.0, packing=0.1)
+    with pytest.raises(NoSteadyStateError) as info:
+        simulate(mix, WhiteNoise(), particles=200, collisions=12, burn_in=1)
+    assert info.value.param == "alpha" and "no steady state" in str(info.value)
+    res = simulate(mix, WhiteNoise(), particles=200, collisions=12, burn_in=1,
+                   initial_temperatures=[1.0, 1.0])
+    assert not res.success and "nothing dissipates" in res.message
+    assert simulate(mix, None, particles=200, collisions=12, burn_in=1).success

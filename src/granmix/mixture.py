@@ -307,8 +307,16 @@ class Mixture:
             if np.any(density < 0) or np.any(np.max(density, axis=-1) <= 0):
                 raise ParameterError("number_density",
                                      "number fractions must be >= 0 with a positive sum")
-            unit = np.sum(density * sphere_volume(dim) * diameter**dim, axis=-1)
-            density = density * (packing / unit)[..., None]
+            with np.errstate(all="ignore"):
+                unit = np.sum(density * sphere_volume(dim) * diameter**dim, axis=-1)
+                scaled = density * (packing / unit)[..., None]
+            # in many dimensions the ball's volume (or sigma^d) leaves the float range
+            if np.any(~np.isfinite(scaled)) or np.any((scaled == 0) & (density > 0)):
+                raise ParameterError(
+                    "packing", f"sets number densities out of floating-point range in "
+                               f"d = {dim} (a unit ball's volume there is "
+                               f"{sphere_volume(dim):.3g}); give the number densities")
+            density = scaled
         return cls(mass=mass, diameter=diameter, number_density=density, restitution=alpha,
                    dim=dim, correlation=correlation, labels=labels)
 

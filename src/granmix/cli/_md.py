@@ -36,8 +36,10 @@ def _run(dim, mass, diameter, number_density, alpha, chi, packing, heating, nois
           --heating white-noise --particles 4000 --collisions 200 --json
     """
     from granmix.md import simulate
+    from granmix.md._engine import check_dim
     from granmix.mixture import ParameterError
 
+    check_dim(dim)  # before the mixture, whose densities --packing sets in d dimensions
     if packing is None and not number_density:
         raise ParameterError("packing", "granmix md needs --packing (the box's packing fraction)")
     mixture = mixture_from_options(dim, mass, diameter, number_density, alpha, chi, packing)
@@ -71,8 +73,9 @@ def _run(dim, mass, diameter, number_density, alpha, chi, packing, heating, nois
 
 
 _extra = [
-    click.Option(["--step"], type=float, default=1.0, show_default=True,
-                 help="Collisions per particle between two records."),
+    click.Option(["--step"], type=float, default=None,
+                 help="Collisions per particle between two records (default 1; at most "
+                      "a quarter of a replica's collisions)."),
     click.Option(["--kicks"], type=float, default=None,
                  help="White noise: Poisson kicks per particle per collision of a particle "
                       "(default 8(1-alpha^2), alpha the smallest, within [1, 8])."),

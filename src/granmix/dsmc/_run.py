@@ -436,6 +436,21 @@ def check_run_arguments(mixture, particles, collisions, burn_in, seed, workers,
     _check_number("samples", samples, 0, allow_equal=False)
 
 
+def check_step(step, collisions, workers) -> None:
+    """A step (collisions per particle between two records) that a user chose:
+    positive and at most a quarter of a replica's production, since the
+    stationarity test compares two halves of at least two batch means each (a
+    longer step would run past the production asked for, only to report that
+    the run is too short)."""
+    _check_number("step", step, 0, allow_equal=False)
+    most = float(collisions) / int(workers) / 4.0
+    if step > most:
+        raise ParameterError("step", f"at most a quarter of a replica's production, "
+                                     f"collisions / workers / 4 = {most:g} collisions per "
+                                     f"particle (the stationarity test needs 4 batch means), "
+                                     f"got {step:g}")
+
+
 def _run_replica(cfg: Config, checkpoint, checkpoint_interval, resume, report=None,
                  factory=Replica):
     """Run one replica (``factory(cfg)``, any engine's replica with the same
@@ -603,7 +618,8 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
         heating.check(mixture)  # the heating's species indices and values
     if step is None:
         step = default_step(mixture, heating)
-    _check_number("step", step, 0, allow_equal=False)
+    else:
+        check_step(step, collisions, workers)
     if step > 10:
         raise ParameterError(f"step: at most 10 collisions per particle, got {step}")
     particles, seed, workers = int(particles), int(seed), int(workers)

@@ -392,6 +392,12 @@ class Setup(NamedTuple):
     box: float           #: box side
 
 
+def check_dim(d) -> None:
+    """EDMD runs in d = 2 (disks) and 3 (spheres)."""
+    if d not in (2, 3):
+        raise ParameterError(f"dim: EDMD needs d = 2 or 3, got {d}")
+
+
 def check_config(config: Config, start: bool = False) -> Setup:
     """The one check of an EDMD replica's configuration, made by :class:`Replica`
     and by :func:`granmix.md.simulate` before any process starts (without
@@ -405,8 +411,7 @@ def check_config(config: Config, start: bool = False) -> Setup:
     if mix.batch_shape != ():
         raise ParameterError("mixture: EDMD needs a single parameter point (no batch axes)")
     d = mix.dim
-    if d not in (2, 3):
-        raise ParameterError(f"dim: EDMD needs d = 2 or 3, got {d}")
+    check_dim(d)
     mode = heating_mode(cfg.heating)
     phi = float(mix.packing)
     if not 0 < phi <= MAX_PACKING[d]:

@@ -4,6 +4,7 @@ finite-density measurements."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -13,10 +14,12 @@ from granmix.dsmc import _estimators as E
 from granmix.dsmc._engine import HIST_BINS, RECORD_STEPS
 from granmix.dsmc import DSMCResult, RunInfo
 from granmix.dsmc._run import (PROCESS_BYTES, _check_memory, _check_number, _checkpoint_lock,
-                               check_speed_range,
+                               _no_steady_state,
+                               check_speed_range, check_step,
                                _run_parallel, _run_replica, check_run_arguments,
                                progress_reporter, replica_checkpoint_path, run_fields,
                                stationarity)
+from granmix.errors import NoSteadyStateError
 from granmix.md import _kernels as K
 from granmix.md._engine import (FORMAT, FORMAT_VERSION, GR_BINS, GR_WIDTH, Config, Replica,
                                 PUSH_HISTORY, check_config, list_capacity,
@@ -216,12 +219,17 @@ def simulate(mixture: Mixture, heating, *, particles: int = 4000, collisions: fl
         packing fraction up to 0.5 (3D) or 0.7 (2D) (its ``correlation`` is
         not used: the dynamics has its own).
     heating : WhiteNoise, FreeCooling or None (no forcing: elastic
-        equilibrium when all alpha_ij = 1).
+        equilibrium when all alpha_ij = 1).  White noise where every pair
+        that collides is elastic has no steady state: NoSteadyStateError, as
+        in DSMC, unless ``initial_temperatures`` are given (then the run is a
+        transient, with ``success`` False).
     particles, collisions, burn_in, seed, workers, checkpoint, checkpoint_interval, \
 resume, progress, samples, initial_temperatures :
         as in :func:`granmix.dsmc.simulate` (collisions, burn_in, samples in
         collisions per particle; burn_in default ``DEFAULT_BURN_IN`` = 50).
-    step : collisions per particle between two records (default 1).
+    step : collisions per particle between two records (default 1); a step
+        given is at most a quarter of a replica's production (the
+        stationarity test needs 4 batch means).
     kicks : white noise: Poisson kicks per particle per collision of a
         particle (rate kicks x nu_E, nu_E the Enskog collision frequency at
         the starting temperatures); each kick adds a Gaussian of variance
@@ -235,8 +243,10 @@ resume, progress, samples, initial_temperatures :
     """
     check_run_arguments(mixture, particles, collisions, burn_in, seed, workers,
                         checkpoint_interval, samples)
-    step = DEFAULT_STEP if step is None else step
-    _check_number("step", step, 0, allow_equal=False)
+    if step is None:
+        step = DEFAULT_STEP
+    else:
+        check_step(step, collisions, workers)
     if kicks is None:
         kicks = default_kicks(mixture)
     for name, val in (("kicks", kicks), ("tc", tc), ("recenter", recenter)):
@@ -248,22 +258,28 @@ resume, progress, samples, initial_temperatures :
     burn = DEFAULT_BURN_IN if burn_in is None else float(burn_in)
     init = None if initial_temperatures is None else tuple(
         float(x) for x in real_array("initial_temperatures", initial_temperatures).ravel())
+    check_speed_range(mixture, heating, init)  # before the sizing, which reads the sizes
+    # memory independent of the run length: refused only for its particles and
+    # workers, or for more steps or collisions than can be counted; before the
+    # replicas' configurations are made (1e20 workers would never be)
+    _check_memory(mixture, particles, float(collisions) / workers, burn, float(step),
+                  float(samples), workers, estimate=memory_estimate)
     cfgs = [Config(mixture=mixture, heating=heating, particles=particles,
                    collisions=float(collisions) / workers, burn_in=burn, step=float(step),
                    samples=float(samples), seed=seed, replica=k, initial_temperatures=init,
                    kicks=float(kicks), tc=float(tc), recenter=float(recenter))
             for k in range(workers)]
-    check_speed_range(mixture, heating, init)  # before the sizing, which reads the sizes
-    # memory independent of the run length: refused only for its particles and
-    # workers, or for more steps or collisions than can be counted
-    _check_memory(mixture, particles, float(collisions) / workers, burn, float(step),
-                  float(samples), workers, estimate=memory_estimate)
     with np.errstate(over="ignore"):
         events = (burn + float(collisions) / workers) * particles / 2.0
     if not events < 2.0**62:
         raise ParameterError("collisions", f"{events:.3g} collisions per replica cannot be "
                                            "counted (at most 2^62); use a shorter run")
     check_config(cfgs[0], start=True)  # everything, before any process starts
+    # as DSMC: no steady state to measure where nothing dissipates (white noise with
+    # every colliding pair elastic); from given temperatures it is a transient
+    no_steady = _no_steady_state(mixture, heating)
+    if no_steady and initial_temperatures is None:
+        raise NoSteadyStateError("alpha", no_steady)
     paths = [None if checkpoint is None else replica_checkpoint_path(checkpoint, k, workers)
              for k in range(workers)]
     for path in paths:
@@ -289,8 +305,12 @@ resume, progress, samples, initial_temperatures :
             bar.close()
         for lock in locks:
             lock.close()
-    return _combine(mixture, heating, summaries, cfgs[0], seed, particles, workers,
-                    list(messages), resumed)
+    result = _combine(mixture, heating, summaries, cfgs[0], seed, particles, workers,
+                      list(messages), resumed)
+    if no_steady:  # a transient from the given temperatures, never a steady state
+        result = dataclasses.replace(result, success=False, message=no_steady,
+                                     messages=result.messages + (no_steady,))
+    return result
 
 
 def _combine(mixture, heating, summaries, cfg, seed, particles, workers, messages,
