@@ -560,3 +560,19 @@ def test_md_white_noise_without_dissipation_has_no_steady_state():
                    initial_temperatures=[1.0, 1.0])
     assert not res.success and "nothing dissipates" in res.message
     assert simulate(mix, None, particles=200, collisions=12, burn_in=1).success
+
+
+def test_md_kick_rates_and_recentring_intervals_at_the_edges():
+    # kicks = 1e-320 overflowed the kick variance xi0^2/rate (a warning); a recentring
+    # interval of 1e20 collisions overflowed the kernel's int64 parameters (a traceback)
+    from granmix.md import simulate
+
+    mix = Mixture.create([1.0, 2.0], restitution=0.9, packing=0.1)
+    for kicks in (1e-320, 0.005):
+        refused("kicks", lambda: simulate(mix, WhiteNoise(), particles=200, collisions=12,
+                                          burn_in=1, kicks=kicks))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        far = simulate(mix, WhiteNoise(), particles=200, collisions=12, burn_in=1,
+                       recenter=1e20)
+    assert np.all(np.isfinite(far.temperatures))

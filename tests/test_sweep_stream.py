@@ -284,3 +284,42 @@ def test_table_rows_are_those_of_the_csv_module():
     empty = io.StringIO()
     write_csv_rows(empty, [np.arange(0), np.zeros(0)], header=["i", "x"])
     assert empty.getvalue() == "i,x\n"
+
+
+def test_a_huge_grid_is_refused_for_its_disk_before_its_points_are_built(tmp_path, monkeypatch,
+                                                                        capsys):
+    # 10^10 points: building every point's mixture (the spec's validation) took hours
+    # before the disk check refused the 557 GiB of output
+    from granmix import _atomic as atomic
+
+    spec_path = tmp_path / "huge.toml"
+    spec_path.write_text("[mixture]\ndim = 3\n[heating]\nname = \"white-noise\"\n[axes]\n"
+                         "alpha = {linear = [0.1, 0.9, 100000]}\n"
+                         "mass_ratio = {log = [1, 10, 100000]}\n")
+    usage = shutil.disk_usage(tmp_path)
+    monkeypatch.setattr(atomic.shutil, "disk_usage",
+                        lambda path: usage._replace(free=10 * 2**30))
+
+    def no_build(self):
+        raise AssertionError("the points were built before the disk check")
+
+    monkeypatch.setattr(grid_module.Grid, "validate", no_build)
+    with pytest.raises(SystemExit) as info:
+        main(["sweep", str(spec_path), "--out", str(tmp_path / "r.nc"), "-q"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("Error: out: r.nc and the theory chunks"), err
+    assert not (tmp_path / "r.nc").exists()
+
+
+def test_a_spec_parsed_without_validation_is_validated_by_the_run(tmp_path):
+    text = ("[mixture]\ndim = 3\nchi = \"bmcsl\"\n[heating]\nname = \"white-noise\"\n"
+            "[axes]\npacking = [0.3, 0.8]\n")
+    with pytest.raises(SpecError, match="close packing"):
+        parse_spec(text)
+    spec = parse_spec(text, validate=False)
+    assert not spec.validated and parse_spec("[axes]\nalpha = [0.9]\n").validated
+    with pytest.raises(SpecError, match="close packing") as info:
+        run_sweep(spec, tmp_path / "r.nc", workers=1)
+    assert info.value.param == "packing"
+    assert not (tmp_path / "r.nc").exists()

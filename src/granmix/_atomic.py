@@ -230,7 +230,8 @@ def check_free_space(needs, *, param: str = "out") -> None:
             continue
         if size > free:
             listed = ", ".join(names[:-1]) + " and " + names[-1] if len(names) > 1 else names[0]
-            raise OutputError(param, f"{listed} need about {size / 2**30:.3g} GiB of "
+            verb = "need" if len(names) > 1 else "needs"
+            raise OutputError(param, f"{listed} {verb} about {size / 2**30:.3g} GiB of "
                                      f"disk, more than the {free / 2**30:.3g} GiB free in "
                                      f"{folder}; free some space, choose another folder or "
                                      "split the sweep into smaller grids")

@@ -61,7 +61,7 @@ def sweep(spec, out, csv, workers, scheduler, scheduler_file, connect_timeout, f
     if not connect_timeout > 0 or connect_timeout == float("inf"):
         raise ParameterError("connect-timeout", f"must be a number of seconds > 0, got "
                                                 f"{connect_timeout:g}")
-    parsed = load_spec(spec)
+    parsed = load_spec(spec, validate=False)  # run_sweep validates, after the disk check
     out = Path(out) if out is not None else Path(Path(spec).stem + ".nc")
 
     def say(line):

@@ -510,7 +510,7 @@ class Replica:
         self.n_steps = self.n_burn + self.n_prod
         self.record_every = min(max(1, int(round(cfg.samples / cfg.step))), 2**62)
         self.gr_every = max(1, int(round(GR_EVERY / cfg.step)))
-        recenter = max(1, int(round(cfg.recenter / cfg.step)))
+        recenter = min(max(1, int(round(cfg.recenter / cfg.step))), 2**62)
         m = int(max(2, min(8, math.floor((n / 20.0) ** (1.0 / d)))))
         sort_every = max(1, int(round(SORT_EVERY * n / 2)))
         fetch = (2 if phi >= FETCH_ROWS_PACKING else 1) if n >= FETCH_PARTICLES else 0

@@ -41,6 +41,8 @@ KICKS_PER_LOSS = 8.0
 #: the most white-noise kicks per collision a run may ask for (the a2 bias is already
 #: about 1e-4 (1 - alpha^2) at this rate; more only costs time)
 MAX_KICKS = 1000.0
+#: fewest white-noise kicks per particle per collision of a particle
+MIN_KICKS = 0.01
 
 
 def default_kicks(mixture: Mixture) -> float:
@@ -234,7 +236,8 @@ resume, progress, samples, initial_temperatures :
         particle (rate kicks x nu_E, nu_E the Enskog collision frequency at
         the starting temperatures); each kick adds a Gaussian of variance
         xi0^2 / rate per component, so FT_i = m_i xi0^2 exactly.  None:
-        ``default_kicks``, 8 (1 - alpha_min^2) within [1, 8] (finite-rate
+        ``default_kicks``, 8 (1 - alpha_min^2) within [1, 8]; at least
+        ``MIN_KICKS`` = 0.01 and at most ``MAX_KICKS`` = 1000 (finite-rate
         kicks raise a2 by about 0.1 (1 - alpha^2)/kicks; gamma is insensitive).
     tc : TC rule (Luding-McNamara): a collision of a particle that collided
         less than tc / nu_E ago is elastic (counted in ``tc_collisions``).
@@ -251,6 +254,10 @@ resume, progress, samples, initial_temperatures :
         kicks = default_kicks(mixture)
     for name, val in (("kicks", kicks), ("tc", tc), ("recenter", recenter)):
         _check_number(name, val, 0, allow_equal=False)
+    if kicks < MIN_KICKS:  # each kick's variance is xi0^2 / rate: 1e-320 overflows
+        raise ParameterError("kicks", f"at least {MIN_KICKS:g} kicks per collision of a "
+                                      f"particle (rarer kicks, each far larger than the "
+                                      f"thermal speed, are no white noise), got {kicks:g}")
     if kicks > MAX_KICKS:  # each kick is an event: 1e308 of them never end
         raise ParameterError("kicks", f"at most {MAX_KICKS:g} kicks per collision of a "
                                       f"particle, got {kicks:g}")

@@ -17,12 +17,13 @@ import os
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 from granmix.runs import DEFAULT_ENGINE, Task, make_executor, record_check, run_task, run_tasks
 from granmix.sweep import _grid as grid_module
 from granmix.sweep._grid import Grid, check_grid_memory, theory_shape_check
 from granmix.sweep._spec import SweepSpec, load_spec
-from granmix.sweep._store import PointStore
+from granmix.sweep._store import PointStore, store_path
 
 __all__ = ["run_sweep", "evaluate_point", "dsmc_tasks", "DEFAULT_ENGINE", "point_check",
            "theory_check"]
@@ -47,6 +48,19 @@ def dsmc_tasks(spec: SweepSpec, indices, grid: Grid | None = None):
     size = spec.dsmc.size
     for i in indices:
         yield Task.seeded(grid.dsmc_point(int(i)), size, spec.dsmc.seed, label=int(i))
+
+
+def _room(spec, chunk, out, csv_path, root) -> dict:
+    """What a sweep writes, for :func:`granmix._atomic.check_free_space`: the netCDF
+    file, the CSV table and the theory chunks not yet in the store folder ``root``."""
+    from granmix.sweep._stream import disk_needs
+
+    needs = disk_needs(spec, chunk, SimpleNamespace(root=Path(root)))
+    room = {out: (out.name, needs["netcdf"])}
+    if csv_path is not None:
+        room[csv_path] = (csv_path.name, needs["csv"])
+    room[Path(root) / "theory"] = ("the theory chunks of the store", needs["store"])
+    return room
 
 
 def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = None,
@@ -81,7 +95,7 @@ def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = 
     lazily from ``out`` (:func:`open_results` with ``load=False``; close it when done).
     """
     from granmix.sweep._assemble import assemble, open_results, write_csv, write_netcdf
-    from granmix.sweep._stream import disk_needs, write_streamed
+    from granmix.sweep._stream import write_streamed
 
     from granmix.errors import ParameterError
 
@@ -119,6 +133,11 @@ def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = 
     check_writable(out, param="out", regular=True)  # read back: resume, ownership
     if csv_path is not None:
         check_writable(csv_path, param="csv")
+    if not spec.validated:
+        # output the disk cannot hold is refused before every point is built, which
+        # for a huge grid takes hours (and again below, with the store open)
+        check_free_space(_room(spec, chunk, out, csv_path, store_path(out)), param="out")
+        grid.validate()
     theory_ok = theory_check(spec)
     point_ok = point_check(spec.n_species)
     with PointStore.open(out, spec, force=force) as store:
@@ -126,12 +145,7 @@ def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = 
         for path in (out, csv_path):
             if path is not None:
                 remove_stale_temps(path)
-        needs = disk_needs(spec, chunk, store)
-        room = {out: (out.name, needs["netcdf"])}
-        if csv_path is not None:
-            room[csv_path] = (csv_path.name, needs["csv"])
-        room[store.root / "theory"] = ("the theory chunks of the store", needs["store"])
-        check_free_space(room, param="out")
+        check_free_space(_room(spec, chunk, out, csv_path, store.root), param="out")
         if spec.theory and not streamed:
             if store.has_theory(theory_ok):
                 say(f"theory: {spec.n_points} points already stored")

@@ -219,6 +219,10 @@ class SweepSpec:
     hash: str
     origins: dict = field(repr=False, default_factory=dict)
     closures: tuple = ("gaussian",)
+    #: whether every point's mixture and heating were built (``validate=False`` of
+    #: :func:`parse_spec` leaves it to :func:`~granmix.sweep.run_sweep`, after its
+    #: cheap checks of the output)
+    validated: bool = field(default=True, compare=False)
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -262,8 +266,8 @@ def _canonical(data) -> str:
 
 
 # ----------------------------------------------------------------- loading
-def load_spec(path) -> SweepSpec:
-    """Read and check the spec file at ``path``."""
+def load_spec(path, *, validate: bool = True) -> SweepSpec:
+    """Read and check the spec file at ``path`` (``validate``: as :func:`parse_spec`)."""
     if not isinstance(path, (str, os.PathLike)):
         raise SpecError("spec", f"give the path of a spec file, got {type(path).__name__}")
     path = Path(path)
@@ -276,11 +280,17 @@ def load_spec(path) -> SweepSpec:
         raise SpecError("spec", f"not UTF-8 text (byte {exc.start}: "
                         f"{exc.object[exc.start:exc.start + 1]!r}); save the file as UTF-8",
                         where=str(path)) from None
-    return parse_spec(text, source=str(path))
+    return parse_spec(text, source=str(path), validate=validate)
 
 
-def parse_spec(text: str, source: str = "<spec>") -> SweepSpec:
-    """Parse and check a spec given as TOML text."""
+def parse_spec(text: str, source: str = "<spec>", *, validate: bool = True) -> SweepSpec:
+    """Parse and check a spec given as TOML text.
+
+    ``validate``: also build every point's mixture and heating, which catches errors
+    of combined values (a packing fraction beyond close packing, ...); for a grid of
+    1e10 points that takes hours, so ``granmix sweep`` leaves it to
+    :func:`~granmix.sweep.run_sweep`, which first refuses output the disk cannot hold.
+    """
     if not isinstance(text, str):
         raise SpecError("spec", f"give the spec as TOML text (str), got {type(text).__name__}"
                         + ("; decode it first" if isinstance(text, bytes) else ""),
@@ -296,7 +306,7 @@ def parse_spec(text: str, source: str = "<spec>") -> SweepSpec:
         where = f"{source}:{m.group(1)}" if m else source
         raise SpecError("spec", f"invalid TOML: {re.sub(r' ?[(]at line.*[)]', '', msg)}",
                         where=where) from None
-    return _Checker(text, source, data).run()
+    return _Checker(text, source, data).run(validate)
 
 
 def _is_number(x) -> bool:
@@ -370,7 +380,7 @@ class _Checker:
         return out
 
     # ------------------------------------------------------------- sections
-    def run(self) -> SweepSpec:
+    def run(self, validate: bool = True) -> SweepSpec:
         data = self.data
         for key in data:
             if key not in _TOP_KEYS:
@@ -398,14 +408,15 @@ class _Checker:
         digest = hashlib.sha256(_canonical(hashed).encode()).hexdigest()[:16]
         spec = SweepSpec(source=self.source, text=self.text, data=data, fixed=fixed,
                          axes=tuple(axes), theory=theory, method=method, dsmc=dsmc, hash=digest,
-                         origins=self.origins, closures=closures)
+                         origins=self.origins, closures=closures, validated=validate)
         # a grid too large for the memory is refused before anything is built
         try:
             check_grid_memory(spec)
         except ParameterError as exc:
             self.fail(("axes",), "axes", exc.reason)
         # build every point's mixture once: catches combined errors (close packing, ...)
-        Grid(spec).validate()
+        if validate:
+            Grid(spec).validate()
         return spec
 
     def mixture(self, table):
