@@ -576,3 +576,19 @@ def test_md_kick_rates_and_recentring_intervals_at_the_edges():
         far = simulate(mix, WhiteNoise(), particles=200, collisions=12, burn_in=1,
                        recenter=1e20)
     assert np.all(np.isfinite(far.temperatures))
+
+
+def test_md_memory_counts_the_neighbour_lists_only_where_they_are_used():
+    # diameters 1 and 1e-6 at packing 0.1 (cell scans, no lists) were refused for the
+    # 541 GiB their lists would take at a packing that uses them
+    from granmix.md import simulate
+    from granmix.md._run import memory_estimate
+
+    def mix(phi):
+        return Mixture.create([1.0, 1.0], [1.0, 1e-6], restitution=0.9, packing=phi)
+
+    dilute, _ = memory_estimate(mix(0.1), 200, 12, 1, 1)
+    dense, _ = memory_estimate(mix(0.4), 200, 12, 1, 1)
+    assert dilute < 2**24 < 2**36 < dense
+    res = simulate(mix(0.1), WhiteNoise(), particles=200, collisions=12, burn_in=1)
+    assert np.all(np.isfinite(res.temperatures))

@@ -21,7 +21,8 @@ from granmix.dsmc._run import (PROCESS_BYTES, _check_memory, _check_number, _che
                                stationarity)
 from granmix.errors import NoSteadyStateError
 from granmix.md import _kernels as K
-from granmix.md._engine import (FORMAT, FORMAT_VERSION, GR_BINS, GR_WIDTH, Config, Replica,
+from granmix.md._engine import (FORMAT, FORMAT_VERSION, GR_BINS, GR_WIDTH, LIST_PACKING,
+                                LIST_PACKING_NOISE, Config, Replica,
                                 PUSH_HISTORY, check_config, list_capacity,
                                 checkpoint_header, old_format_message,
                                 record_columns)
@@ -179,7 +180,11 @@ def _extra_bytes(mixture) -> float:
     spatial sort's copy) and the L-BFGS history of a start pushed apart
     (``push_apart``, where the diameters differ)."""
     dia = np.asarray(mixture.diameter, dtype=float)
-    extra = 8.0 * (list_capacity(dia) - K.CAP) if mixture.dim == 3 else 0.0
+    # lists only in 3D from LIST_PACKING (LIST_PACKING_NOISE under white noise) up;
+    # below, the list arrays are empty
+    lists = mixture.dim == 3 and float(mixture.packing) >= min(LIST_PACKING,
+                                                                LIST_PACKING_NOISE)
+    extra = 8.0 * (list_capacity(dia) - K.CAP) if lists else 0.0
     if dia.max() > dia.min():
         extra += 8.0 * mixture.dim * (2 * PUSH_HISTORY + 6)
     return extra
