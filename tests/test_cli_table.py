@@ -224,3 +224,27 @@ def test_the_solver_runs_on_the_workqueue_threads_set_by_the_loading_thread(tmp_
                           env=env, timeout=300)
     assert done.returncode == 0, done.stderr
     assert done.stderr.strip().splitlines()[-1] == "workqueue"
+
+
+def test_an_alpha_column_sets_every_pair_and_alpha_ij_columns_override_it(capsys, tmp_path):
+    # as --alpha 0.9 12=0.8; the column was refused as unknown
+    src = tmp_path / "t.csv"
+    src.write_text("mass1,mass2,alpha12,alpha\n1,2,0.8,0.9\n1,2,,0.7\n1,3,0.6,\n")
+    out = tmp_path / "o.csv"
+    code, _, err = cli(capsys, "ratio", "--table", str(src), "--out", str(out), "--alpha", "0.5")
+    assert code == 0, err
+    got = pd.read_csv(out)
+    for k, (m2, alpha) in enumerate([(2, {"*": 0.9, "12": 0.8}), (2, 0.7),
+                                     (3, {"*": 0.5, "12": 0.6})]):
+        ref = steady_state(Mixture.create([1.0, m2], restitution=alpha), WhiteNoise())
+        assert got["temperature_ratio"][k] == pytest.approx(ref.temperature_ratio, rel=1e-12)
+    src.write_text("mass2,alpha\n2,0.9\n2,\n")
+    code, _, err = cli(capsys, "ratio", "--table", str(src))
+    assert code == 2 and "line 3: an empty cell in column alpha" in err
+
+
+def test_a_fractional_dimension_is_named_as_a_number(capsys, tmp_path):
+    src = tmp_path / "t.csv"
+    src.write_text("mass2,alpha,dim\n2,0.9,2.5\n")
+    code, _, err = cli(capsys, "ratio", "--table", str(src))
+    assert code == 2 and "line 2: dim: 2.5 is not an integer" in err, err

@@ -25,7 +25,8 @@ from granmix.cli._options import (dump_json, heating_from_options, mixture_from_
 @click.option("--step", type=float, default=None,
               help="Collisions per particle between heating sweeps (default: "
                    "0.2/(1-alpha^2) for white noise, alpha the smallest, at most 2; "
-                   "2 otherwise).")
+                   "2 otherwise; a step given: at most 10 and a quarter of a replica's "
+                   "collisions).")
 @click.option("--kick", type=click.Choice(["three-point", "gaussian"]), default="three-point",
               show_default=True,
               help="White-noise kicks: three-point (the Gaussian's first four moments, "

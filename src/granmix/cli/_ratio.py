@@ -15,7 +15,7 @@ from granmix.theory import CLOSURES, steady_state
 @species_options
 @click.option("--table", "table", type=click.Path(dir_okay=False), default=None,
               help="CSV of parameter points, one per row (columns: mass<i>, diameter<i>, "
-                   "number_density<i>, alpha<ij>, dim, heating, chi, packing, noise, "
+                   "number_density<i>, alpha, alpha<ij>, dim, heating, chi, packing, noise, "
                    "temperature, bath, tracer); "
                    "missing columns take this command's other options.  Exit 1 if a row has "
                    "no steady state (all rows are written, with success and message).")

@@ -10,7 +10,8 @@ Input columns (any subset, any order; a UTF-8 byte-order mark is accepted):
   (or the composition with ``packing``); the former ``m<i>``, ``sigma<i>``,
   ``n<i>`` are still read, with a deprecation warning;
 * per pair i <= j: ``alpha<ij>`` (``alpha<ji>`` names the same pair; both
-  at once are refused);
+  at once are refused); ``alpha``: every pair, as ``--alpha 0.9``, with the
+  ``alpha<ij>`` columns taking precedence for their pairs (``--alpha 0.9 12=0.8``);
 * per point: the entries of :data:`POINT_COLUMNS` (``dim``, ``heating``,
   ``chi``, ``packing``, ``noise``, ``temperature``, ``bath``, ``tracer``,
   ``closure``: ``gaussian`` or a Sonine closure of :data:`granmix.theory.CLOSURES`).
@@ -137,10 +138,12 @@ def _header(path) -> list[str]:
         if name in seen:
             raise ParameterError("table", f"{path} line 1: column {name!r} appears twice")
         seen.add(name)
-        if not (name in POINT_COLUMNS or _SPECIES.match(name) or _PAIR.match(name)):
+        if not (name in POINT_COLUMNS or name == "alpha" or _SPECIES.match(name)
+                or _PAIR.match(name)):
             raise ParameterError(
                 "table", f"{path} line 1: unknown column {name!r}; allowed: "
-                         f"{', '.join(p + '<i>' for p in SPECIES_COLUMNS)}, alpha<ij>, {', '.join(POINT_COLUMNS)}")
+                         f"{', '.join(p + '<i>' for p in SPECIES_COLUMNS)}, alpha, alpha<ij>, "
+                         f"{', '.join(POINT_COLUMNS)}")
     pairs = {}
     for name in header:
         m = _PAIR.match(name)
@@ -404,6 +407,7 @@ def _inputs(header, frame, defaults, n):
         arrays[arg] = out
     alpha = np.empty((rows, n, n))
     base = None
+    common = frame["alpha"] if "alpha" in frame else None  # every pair
     for i in range(n):
         for j in range(i, n):
             names = [f"alpha{i + 1}{j + 1}", f"alpha{j + 1}{i + 1}"]
@@ -411,6 +415,13 @@ def _inputs(header, frame, defaults, n):
             value = alpha[:, i, j]
             if name is not None:
                 value[...] = frame[name]
+                if common is not None:  # the pair's empty cells take the row's alpha
+                    hole = np.isnan(value)
+                    if hole.any():
+                        value[hole] = common[hole]
+            elif common is not None:
+                value[...] = common
+            if name is not None or common is not None:
                 empty = np.isnan(value)
                 given = not empty.any()
             else:
@@ -418,9 +429,11 @@ def _inputs(header, frame, defaults, n):
             if not given:
                 if base is None:
                     if not defaults.get("alpha"):
+                        columns = " and ".join(x for x in (name, "alpha" if common is not None
+                                                           else None) if x)
                         where = (f"line {frame['line'][int(np.argmax(empty))]}: an empty "
-                                 f"cell in column {name}" if name is not None
-                                 else f"no column alpha{i + 1}{j + 1}")
+                                 f"cell in column {columns}" if columns
+                                 else f"no column alpha{i + 1}{j + 1} or alpha")
                         raise ParameterError("alpha", f"the table has {where}, and "
                                              + ALPHA_REQUIRED)
                     base = Mixture.create(np.ones(n), restitution=parse_alpha(
@@ -446,7 +459,7 @@ def _point_values(frame, defaults, path):
                 if bad.any():
                     k = int(np.argmax(bad))
                     raise ParameterError("table", f"{path} line {frame['line'][k]}: "
-                                                  f"{name}: {values[k]!r} is not an integer")
+                                                  f"{name}: {float(values[k]):g} is not an integer")
         else:  # the same on every row: one value, not an array
             values = defaults.get(col.option)
         out[name] = values

@@ -588,7 +588,8 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
         speed classes rebuilt, temperatures recorded); None: ``default_step``,
         for white noise 0.2 / (1 - alpha_min^2) (its splitting error is
         O(step^2), about 1e-4 in the temperatures there, docs/dsmc.md), 2
-        otherwise.
+        otherwise.  A step given is at most 10 and at most a quarter of a
+        replica's production (the stationarity test needs 4 batch means).
     initial_temperatures : (N,) starting temperatures (default: the theory's
         steady state; all 1 without heating).
     kick : white-noise kicks, one per velocity component and step, of variance
