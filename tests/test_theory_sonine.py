@@ -94,7 +94,9 @@ def test_one_species_second_moment_is_brilliantov_poschel():
         assert lin / base == pytest.approx(1 + 3 * a2 / 16, rel=1e-13)
 
 
-@pytest.mark.parametrize("dim", [2, 3])
+# d = 48 and 100: the residuals were scaled without B_d (2e-11 at d = 48), so the
+# iteration stopped at its start, a2 = 0 exactly
+@pytest.mark.parametrize("dim", [2, 3, 10, 48, 100])
 @pytest.mark.parametrize("heating", [WhiteNoise(), FreeCooling(), GaussianThermostat()])
 def test_linear_form_reproduces_van_noije_ernst(dim, heating):
     kind = "white-noise" if isinstance(heating, WhiteNoise) else "free-cooling"
@@ -286,3 +288,15 @@ def test_elastic_scaling_state_is_the_maxwellian_equilibrium(closure, heating):
     assert np.all(res.a2[1] == 0.0)
     assert np.all(np.abs(res.a2[0]) < 1e-3)
     assert abs(res.temperature_ratio[0] - 1.0) < 1e-2
+
+
+@pytest.mark.parametrize("dim", [48, 100])
+def test_every_sonine_closure_finds_a2_in_many_dimensions(dim):
+    # the closures stopped at a2 = 0 from d = 48 (sonine, sonine-full) and d = 100
+    # (sonine-a3); a2 ~ 1/d there, and the three closures agree to a few per cent
+    mix = Mixture.create([1.0, 2.0], restitution=0.9, dim=dim)
+    a2 = {c: steady_state(mix, WhiteNoise(), closure=c).a2
+          for c in ("sonine", "sonine-full", "sonine-a3")}
+    for c, value in a2.items():
+        assert np.all(value < 0), (c, value)
+        np.testing.assert_allclose(value, a2["sonine"], rtol=0.03)

@@ -217,7 +217,10 @@ def sonine_residuals(theta, a2, weight, b, dim, heating, h2_forced, x, form):
     the fourth-moment balance.  Held species' rows are left for the caller to drop.
     """
     m2, m4, m2_gauss = _moments(theta, a2, weight, b, dim, form)
-    nu = np.sum(weight * np.sqrt(theta[..., :, None] + theta[..., None, :]), axis=-1)
+    # the collision-frequency scale of the moments, B_d included: without it the
+    # residuals of d = 48 (B_d = 2e-11) fell below the tolerance at a2 = 0
+    _, _, b_d = _tables(dim)
+    nu = b_d * np.sum(weight * np.sqrt(theta[..., :, None] + theta[..., None, :]), axis=-1)
     cooling = heating.cooling
     if cooling:
         zeta = -m2 / theta
@@ -283,7 +286,8 @@ def _solve_binary(mixture, heating, gaussian, form, *, max_iter=50):
     g0, g1 = _heating_factors(heating, dim)
     mode = 0 if forced else (1 if cooling else 2)
     with np.errstate(all="ignore"):
-        u, a_all, m2_all, ok, nit = solve_points(u0, table, b, wl, wc, w, mass,
+        u, a_all, m2_all, ok, nit = solve_points(u0, table, b, wl, wc,
+                                                 np.ascontiguousarray(w * b_d), mass,
                                                  np.ascontiguousarray(h2), mode, free, g0, g1,
                                                  form == "linear", max_iter, 1e-12)
         T = np.stack([np.exp(u), np.ones(size)], axis=-1)

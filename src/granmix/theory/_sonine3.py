@@ -122,7 +122,9 @@ def sonine3_residuals(theta, a2, a3, weight, b, dim, heating, h2_forced):
     heatings: cooling-rate differences, the last row left for the normalisation), then the
     fourth- and sixth-moment rows.  Held species' rows are for the caller to drop."""
     m2, m4, m6, m2g = _moments(theta, a2, a3, weight, b, dim)
-    nu = np.sum(weight * np.sqrt(theta[..., :, None] + theta[..., None, :]), axis=-1)
+    # the collision-frequency scale of the moments, B_d included (as in _sonine)
+    nu = _tables(dim)[1] * np.sum(weight * np.sqrt(theta[..., :, None] + theta[..., None, :]),
+                                  axis=-1)
     if heating.cooling:
         zeta = -m2 / theta
         res2 = (zeta - zeta[..., -1:]) / nu
