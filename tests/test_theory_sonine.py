@@ -300,3 +300,11 @@ def test_every_sonine_closure_finds_a2_in_many_dimensions(dim):
     for c, value in a2.items():
         assert np.all(value < 0), (c, value)
         np.testing.assert_allclose(value, a2["sonine"], rtol=0.03)
+
+
+def test_a_failed_a3_closure_names_its_own_state():
+    # the a3 closure's failures were reported as those of a "first-Sonine state"
+    res = steady_state(Mixture.create([1.0, 2.0], restitution=0.9, dim=300), WhiteNoise(),
+                       closure="sonine-a3")
+    assert not res.success and np.all(np.isnan(res.a2))
+    assert "second-Sonine-order state" in str(res.message) and "first" not in str(res.message)

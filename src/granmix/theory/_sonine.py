@@ -306,8 +306,10 @@ def _solve_binary(mixture, heating, gaussian, form, *, max_iter=50):
     return _finish(mixture, heating, gaussian, T, a_all, w, b, ok, nit, form, zeta=zeta)
 
 
-def _finish(mixture, heating, gaussian, T, a, w, b, ok, nit, form, zeta=None):
-    """Checks on the root found (bounded a2, the branch of the Gaussian state), messages."""
+def _finish(mixture, heating, gaussian, T, a, w, b, ok, nit, form, zeta=None,
+            state="first-Sonine"):
+    """Checks on the root found (bounded a2, the branch of the Gaussian state), messages
+    (``state`` names the closure's state in them)."""
     shape = mixture.batch_shape
     size = T.shape[0]
     n = mixture.n_species
@@ -322,16 +324,16 @@ def _finish(mixture, heating, gaussian, T, a, w, b, ok, nit, form, zeta=None):
             m2, _, _ = _moments(theta, a, w, b, dim, form)
             zeta = -2.0 * m2 / (dim * theta)
     messages = np.full(size, "steady state found", dtype=object)
-    messages[~ok] = "no converged first-Sonine state: the iteration from the Gaussian state failed"
+    messages[~ok] = f"no converged {state} state: the iteration from the Gaussian state failed"
     messages[~ok0] = np.asarray(gaussian.message, dtype=object).reshape(size)[~ok0]
     wild = ok & ~(np.max(np.abs(a), axis=-1) <= A2_LIMIT)
-    messages[wild] = (f"no physical first-Sonine state: |a2| > {A2_LIMIT} "
+    messages[wild] = (f"no physical {state} state: |a2| > {A2_LIMIT} "
                       "(the expansion does not hold here)")
     if n > 1:
         with np.errstate(all="ignore"):
             jump = np.abs(np.log(T[:, 0] / T[:, 1] * T0[:, 1] / T0[:, 0]))
         off = ok & ~wild & ~(jump <= BRANCH_LIMIT)
-        messages[off] = "no first-Sonine state on the branch of the Gaussian state"
+        messages[off] = f"no {state} state on the branch of the Gaussian state"
     else:
         off = np.zeros(size, dtype=bool)
     ok &= ~wild & ~off

@@ -192,7 +192,8 @@ def solve_sonine3(mixture, heating, gaussian, *, tol=1e-12, max_iter=80):
     T = 0.5 * theta * mass
     wild3 = ok & ~(np.max(np.abs(a3), axis=-1) <= A3_LIMIT)
     T, a2, zeta, ok, messages, nit = _finish(mixture, heating, gaussian, T, a2, w, b,
-                                             ok & ~wild3, nit, "linear", zeta=zeta)
+                                             ok & ~wild3, nit, "linear", zeta=zeta,
+                                             state="second-Sonine-order")
     messages = np.asarray(messages, dtype=object).reshape(size)
     messages[wild3 & ok0] = (f"no physical second-Sonine-order state: |a3| > {A3_LIMIT} "
                              "(the expansion does not hold here)")
