@@ -21,13 +21,19 @@ def cli(capsys, *args):
     return info.value.code, out.out, out.err
 
 
-def test_every_column_round_trips_for_three_species(capsys, tmp_path):
+def solved(capsys, tmp_path, text, *options):
+    """The results table of ``granmix ratio --table`` of the CSV ``text``."""
     src = tmp_path / "t.csv"
-    src.write_text("mass1,mass2,mass3,diameter2,alpha12,alpha13\n1,2,4,1.5,0.7,0.8\n\n 1 ,\"3\",0.5,,0.6,0.9\n")
+    src.write_text(text)
     out = tmp_path / "o.csv"
-    code, _, err = cli(capsys, "ratio", "--table", str(src), "--out", str(out), "--alpha", "0.9")
+    code, _, err = cli(capsys, "ratio", "--table", str(src), "--out", str(out), *options)
     assert code == 0, err
-    got = pd.read_csv(out)
+    return pd.read_csv(out)
+
+
+def test_every_column_round_trips_for_three_species(capsys, tmp_path):
+    got = solved(capsys, tmp_path, "mass1,mass2,mass3,diameter2,alpha12,alpha13\n"
+                 "1,2,4,1.5,0.7,0.8\n\n 1 ,\"3\",0.5,,0.6,0.9\n", "--alpha", "0.9")
     names = [c for c, _ in ratio_table.result_columns(3)]
     assert list(got.columns) == ["mass1", "mass2", "mass3", "diameter2", "alpha12", "alpha13", *names,
                                  "success", "message"]
@@ -228,16 +234,13 @@ def test_the_solver_runs_on_the_workqueue_threads_set_by_the_loading_thread(tmp_
 
 def test_an_alpha_column_sets_every_pair_and_alpha_ij_columns_override_it(capsys, tmp_path):
     # as --alpha 0.9 12=0.8; the column was refused as unknown
-    src = tmp_path / "t.csv"
-    src.write_text("mass1,mass2,alpha12,alpha\n1,2,0.8,0.9\n1,2,,0.7\n1,3,0.6,\n")
-    out = tmp_path / "o.csv"
-    code, _, err = cli(capsys, "ratio", "--table", str(src), "--out", str(out), "--alpha", "0.5")
-    assert code == 0, err
-    got = pd.read_csv(out)
+    got = solved(capsys, tmp_path, "mass1,mass2,alpha12,alpha\n1,2,0.8,0.9\n1,2,,0.7\n1,3,0.6,\n",
+                 "--alpha", "0.5")
     for k, (m2, alpha) in enumerate([(2, {"*": 0.9, "12": 0.8}), (2, 0.7),
                                      (3, {"*": 0.5, "12": 0.6})]):
         ref = steady_state(Mixture.create([1.0, m2], restitution=alpha), WhiteNoise())
         assert got["temperature_ratio"][k] == pytest.approx(ref.temperature_ratio, rel=1e-12)
+    src = tmp_path / "t.csv"
     src.write_text("mass2,alpha\n2,0.9\n2,\n")
     code, _, err = cli(capsys, "ratio", "--table", str(src))
     assert code == 2 and "line 3: an empty cell in column alpha" in err
