@@ -514,6 +514,10 @@ def test_a_step_past_a_quarter_of_the_production_is_refused_before_running(engin
     for step, workers in ((1e10, 1), (3.5, 1), (2.0, 2)):
         refused("step", lambda: sim(mix, WhiteNoise(), particles=200, collisions=12,
                                     burn_in=1, step=step, workers=workers))
+    # at most MAX_STEP = 10 whatever the run's length: a step is one kernel call, and a
+    # run answers SIGTERM and checkpoints only between two (a step of 1e10 ignored kill)
+    refused("step", lambda: sim(mix, WhiteNoise(), particles=200, collisions=1e6,
+                                burn_in=1, step=20.0))
     res = sim(mix, WhiteNoise(), particles=200, collisions=12, burn_in=1, step=3.0)
     assert res.temperatures.shape == (2,)  # a quarter of the production: 4 batch means
 

@@ -75,7 +75,7 @@ def _run(dim, mass, diameter, number_density, alpha, chi, packing, heating, nois
 _extra = [
     click.Option(["--step"], type=float, default=None,
                  help="Collisions per particle between two records (default 1; at most "
-                      "a quarter of a replica's collisions)."),
+                      "10 and a quarter of a replica's collisions)."),
     click.Option(["--kicks"], type=float, default=None,
                  help="White noise: Poisson kicks per particle per collision of a particle "
                       "(default 8(1-alpha^2), alpha the smallest, within [1, 8])."),

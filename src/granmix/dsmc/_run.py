@@ -436,13 +436,21 @@ def check_run_arguments(mixture, particles, collisions, burn_in, seed, workers,
     _check_number("samples", samples, 0, allow_equal=False)
 
 
+#: the longest step a run may take, collisions per particle: a step is one call of the
+#: compiled kernel, and a run checkpoints and answers a signal between two calls
+MAX_STEP = 10.0
+
+
 def check_step(step, collisions, workers) -> None:
     """A step (collisions per particle between two records) that a user chose:
-    positive and at most a quarter of a replica's production, since the
-    stationarity test compares two halves of at least two batch means each (a
-    longer step would run past the production asked for, only to report that
-    the run is too short)."""
+    positive, at most :data:`MAX_STEP`, and at most a quarter of a replica's
+    production, since the stationarity test compares two halves of at least two
+    batch means each (a longer step would run past the production asked for, only
+    to report that the run is too short)."""
     _check_number("step", step, 0, allow_equal=False)
+    if step > MAX_STEP:
+        raise ParameterError(f"step: at most {MAX_STEP:g} collisions per particle (a run "
+                             f"checkpoints and answers signals between steps), got {step:g}")
     most = float(collisions) / int(workers) / 4.0
     if step > most:
         raise ParameterError("step", f"at most a quarter of a replica's production, "
@@ -621,8 +629,6 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
         step = default_step(mixture, heating)
     else:
         check_step(step, collisions, workers)
-    if step > 10:
-        raise ParameterError(f"step: at most 10 collisions per particle, got {step}")
     particles, seed, workers = int(particles), int(seed), int(workers)
     burn = DEFAULT_BURN_IN if burn_in is None else float(burn_in)
     # sized before anything (replica configurations, processes) is made

@@ -235,7 +235,8 @@ resume, progress, samples, initial_temperatures :
         as in :func:`granmix.dsmc.simulate` (collisions, burn_in, samples in
         collisions per particle; burn_in default ``DEFAULT_BURN_IN`` = 50).
     step : collisions per particle between two records (default 1); a step
-        given is at most a quarter of a replica's production (the
+        given is at most 10 (a run checkpoints and answers signals between
+        steps) and at most a quarter of a replica's production (the
         stationarity test needs 4 batch means).
     kicks : white noise: Poisson kicks per particle per collision of a
         particle (rate kicks x nu_E, nu_E the Enskog collision frequency at
