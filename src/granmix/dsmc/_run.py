@@ -449,8 +449,9 @@ def check_step(step, collisions, workers) -> None:
     to report that the run is too short)."""
     _check_number("step", step, 0, allow_equal=False)
     if step > MAX_STEP:
-        raise ParameterError(f"step: at most {MAX_STEP:g} collisions per particle (a run "
-                             f"checkpoints and answers signals between steps), got {step:g}")
+        raise ParameterError("step", f"at most {MAX_STEP:g} collisions per particle (a run "
+                                     f"checkpoints and answers signals between steps), got "
+                                     f"{step:g}")
     most = float(collisions) / int(workers) / 4.0
     if step > most:
         raise ParameterError("step", f"at most a quarter of a replica's production, "

@@ -392,6 +392,13 @@ class Setup(NamedTuple):
     box: float           #: box side
 
 
+def uses_lists(mixture: Mixture, white_noise: bool) -> bool:
+    """Whether EDMD runs neighbour lists (3D, from packing LIST_PACKING up, from
+    LIST_PACKING_NOISE under white noise) rather than cell scans."""
+    return mixture.dim == 3 and float(mixture.packing) >= (
+        LIST_PACKING_NOISE if white_noise else LIST_PACKING)
+
+
 def check_dim(d) -> None:
     """EDMD runs in d = 2 (disks) and 3 (spheres)."""
     if d not in (2, 3):
@@ -474,8 +481,7 @@ class Replica:
         self.volume, self.box = setup.volume, setup.box
         box = setup.box
         smax = float(self.diameter.max())
-        self.lists = d == 3 and phi >= (LIST_PACKING_NOISE if self.mode == K.MODE_WHITE_NOISE
-                                        else LIST_PACKING)
+        self.lists = uses_lists(mix, self.mode == K.MODE_WHITE_NOISE)
         skin = eps = 0.0
         if self.lists:
             # cells of shell centres, at least as wide as the longest neighbour range

@@ -5,6 +5,7 @@ finite-density measurements."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
@@ -20,10 +21,10 @@ from granmix.dsmc._run import (PROCESS_BYTES, _check_memory, _check_number, _che
                                progress_reporter, replica_checkpoint_path, run_fields,
                                stationarity)
 from granmix.errors import NoSteadyStateError
+from granmix.heating import WhiteNoise
 from granmix.md import _kernels as K
-from granmix.md._engine import (FORMAT, FORMAT_VERSION, GR_BINS, GR_WIDTH, LIST_PACKING,
-                                LIST_PACKING_NOISE, Config, Replica,
-                                PUSH_HISTORY, check_config, list_capacity,
+from granmix.md._engine import (FORMAT, FORMAT_VERSION, GR_BINS, GR_WIDTH, Config, Replica,
+                                PUSH_HISTORY, check_config, list_capacity, uses_lists,
                                 checkpoint_header, old_format_message,
                                 record_columns)
 from granmix.mixture import Mixture, ParameterError, real_array, sphere_volume
@@ -174,25 +175,24 @@ def _summary(rep: Replica) -> dict:
 BYTES_PER_PARTICLE = 512
 
 
-def _extra_bytes(mixture) -> float:
+def _extra_bytes(mixture, white_noise: bool) -> float:
     """Bytes per particle beyond BYTES_PER_PARTICLE for a mixture of very different
-    sizes: the longer neighbour lists (3D, ``list_capacity``; twice, for the
-    spatial sort's copy) and the L-BFGS history of a start pushed apart
-    (``push_apart``, where the diameters differ)."""
+    sizes: the longer neighbour lists (where the run uses lists, ``uses_lists``;
+    twice, for the spatial sort's copy) and the L-BFGS history of a start pushed
+    apart (``push_apart``, where the diameters differ)."""
     dia = np.asarray(mixture.diameter, dtype=float)
-    # lists only in 3D from LIST_PACKING (LIST_PACKING_NOISE under white noise) up;
-    # below, the list arrays are empty
-    lists = mixture.dim == 3 and float(mixture.packing) >= min(LIST_PACKING,
-                                                                LIST_PACKING_NOISE)
-    extra = 8.0 * (list_capacity(dia) - K.CAP) if lists else 0.0
+    extra = (8.0 * (list_capacity(dia) - K.CAP) if uses_lists(mixture, white_noise)
+             else 0.0)
     if dia.max() > dia.min():
         extra += 8.0 * mixture.dim * (2 * PUSH_HISTORY + 6)
     return extra
 
 
 def memory_estimate(mixture, particles, collisions, burn_in, step, samples=1.0,
-                    workers=1) -> tuple[float, float]:
-    """(bytes, steps): memory of an EDMD run of ``workers`` replicas, and steps per replica.
+                    workers=1, white_noise: bool = True) -> tuple[float, float]:
+    """(bytes, steps): memory of an EDMD run of ``workers`` replicas, and steps per replica
+    (``white_noise``: whether the heating is white noise, which uses neighbour lists from
+    a lower packing; True, the larger estimate, where not known).
 
     Per replica: ``BYTES_PER_PARTICLE`` per particle and the records, whose
     size does not depend on the run length: the online blocks, the thinned
@@ -206,7 +206,8 @@ def memory_estimate(mixture, particles, collisions, burn_in, step, samples=1.0,
                      + RECORD_STEPS * (width + 2 * ns + 1 + 6 + 2 * ns + ns * ns))
     with np.errstate(over="ignore"):
         steps = (float(burn_in) + float(collisions)) / float(step) + 2.0
-        per = float(particles) * (BYTES_PER_PARTICLE + _extra_bytes(mixture)) + records
+        per = float(particles) * (BYTES_PER_PARTICLE + _extra_bytes(mixture, white_noise)) \
+            + records
         per += PROCESS_BYTES if workers > 1 else 0.0
     return per * workers, steps
 
@@ -276,7 +277,9 @@ resume, progress, samples, initial_temperatures :
     # workers, or for more steps or collisions than can be counted; before the
     # replicas' configurations are made (1e20 workers would never be)
     _check_memory(mixture, particles, float(collisions) / workers, burn, float(step),
-                  float(samples), workers, estimate=memory_estimate)
+                  float(samples), workers,
+                  estimate=functools.partial(memory_estimate,
+                                             white_noise=isinstance(heating, WhiteNoise)))
     cfgs = [Config(mixture=mixture, heating=heating, particles=particles,
                    collisions=float(collisions) / workers, burn_in=burn, step=float(step),
                    samples=float(samples), seed=seed, replica=k, initial_temperatures=init,

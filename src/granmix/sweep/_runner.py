@@ -17,7 +17,6 @@ import os
 import sys
 import time
 from pathlib import Path
-from types import SimpleNamespace
 
 from granmix.runs import DEFAULT_ENGINE, Task, make_executor, record_check, run_task, run_tasks
 from granmix.sweep import _grid as grid_module
@@ -55,7 +54,7 @@ def _room(spec, chunk, out, csv_path, root) -> dict:
     file, the CSV table and the theory chunks not yet in the store folder ``root``."""
     from granmix.sweep._stream import disk_needs
 
-    needs = disk_needs(spec, chunk, SimpleNamespace(root=Path(root)))
+    needs = disk_needs(spec, chunk, root)
     room = {out: (out.name, needs["netcdf"])}
     if csv_path is not None:
         room[csv_path] = (csv_path.name, needs["csv"])

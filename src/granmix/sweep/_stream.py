@@ -18,6 +18,8 @@ from __future__ import annotations
 import contextlib
 import time
 
+from pathlib import Path
+
 import numpy as np
 
 from granmix._atomic import atomic_open, atomic_path
@@ -231,9 +233,10 @@ def write_streamed(spec, grid, store, points: dict, out, csv_path=None, *, chunk
         # the h5netcdf file is closed (ExitStack, last in first out) before it is renamed
 
 
-def disk_needs(spec, chunk: int, store=None) -> dict:
+def disk_needs(spec, chunk: int, root=None) -> dict:
     """Estimated bytes of each part a streamed sweep writes: {"store": the theory chunks not
-    yet stored, "netcdf": the file, "csv": the table}."""
+    yet in the store folder ``root`` (None: all of them), "netcdf": the file, "csv": the
+    table}."""
     n = spec.n_species
     closures = 1 if "closure" in spec.dims else len(spec.closures)
     floats = closures * (1 + 3 * n) if spec.theory else 0
@@ -250,11 +253,11 @@ def disk_needs(spec, chunk: int, store=None) -> dict:
     csv = float(spec.n_points) * (25 * (floats + cells + ints) + 6 * bools
                                   + (12 if spec.dsmc is not None else 0))
     missing = spec.n_points
-    if store is not None and spec.theory:
+    if root is not None and spec.theory:
         missing = 0
         for a in range(0, spec.n_points, chunk):
             b = min(a + chunk, spec.n_points)
-            if not (store.root / f"{chunk_name(spec, a, b)}.npz").exists():
+            if not (Path(root) / f"{chunk_name(spec, a, b)}.npz").exists():
                 missing += b - a
     theory = float(missing) * (8 * closures * (1 + 3 * n) + closures) * 1.05 if spec.theory else 0
     return {"store": theory, "netcdf": netcdf, "csv": csv}
