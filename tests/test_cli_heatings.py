@@ -127,6 +127,17 @@ def test_dsmc_plot_name_is_checked_before_running(capsys):
     assert code == 2 and err.startswith("Error: plot: v.gif: give a .png, .pdf or .svg")
 
 
+def test_dsmc_plot_refuses_a_users_image_before_running(capsys, tmp_path, monkeypatch):
+    from granmix import dsmc as dsmc_module
+
+    mine = tmp_path / "v.png"
+    mine.write_bytes(b"my figure")
+    monkeypatch.setattr(dsmc_module, "simulate", lambda *a, **k: pytest.fail("ran"))
+    code, _, err = run(["dsmc", "--alpha", "0.9", "--plot", str(mine)], capsys)
+    assert code == 2 and err.startswith("Error: plot: ") and "--force" in err
+    assert err.count("\n") == 1 and mine.read_bytes() == b"my figure"
+
+
 def test_velocity_figure_draws_every_species_and_the_gaussian():
     from granmix import Mixture, WhiteNoise
     from granmix.dsmc import simulate

@@ -543,6 +543,25 @@ def test_check_writable_refuses_a_folder(tmp_path):
         check_writable(tmp_path, param="out")
 
 
+def test_the_writability_check_leaves_no_folder_behind(tmp_path, capsys):
+    """The check before a run made the folders of its target and left them: a
+    reproduction refused for its cache left an empty --out folder."""
+    check_writable(tmp_path / "a" / "b" / "file.nc", param="out")
+    assert list(tmp_path.iterdir()) == []
+    (tmp_path / "userfile").write_text("mine")
+    code, _, err = cli(capsys, "reproduce", "--quick", "--no-dsmc", "--no-progress", "--out",
+                       str(tmp_path / "new" / "out"), "--cache",
+                       str(tmp_path / "userfile" / "c"))
+    assert code == 2 and "cache" in one_line(err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["userfile"]
+    # a run that goes on makes its folders as it writes (the checkpoint's lock included)
+    code, _, err = cli(capsys, "dsmc", "--mass", "1", "2", "--alpha", "0.9", "--particles",
+                       "200", "--collisions", "4", "--quiet", "--checkpoint",
+                       str(tmp_path / "c" / "d" / "ck"))
+    assert code in (0, 1), err
+    assert (tmp_path / "c" / "d" / "ck").is_file()
+
+
 # ------------------------------------------------ N species in scaled units
 _THREE = Mixture.create([1.0, 2.0, 4.0], [1.0, 1.2, 0.8], [1.0, 0.5, 0.3], 0.8)
 
@@ -588,3 +607,28 @@ def test_three_species_range_limits_give_reasons():
     assert not wide.success and np.all(np.isnan(wide.temperatures)) and wide.message
     elastic = steady_state(_THREE.replace(restitution=np.ones((3, 3))), WhiteNoise())
     assert not elastic.success and "nothing dissipates" in str(elastic.message)
+
+
+@pytest.mark.parametrize("args", [
+    ["reproduce", "--out"], ["reproduce", "--cache"], ["sweep", "s.toml", "--out"],
+    ["dsmc", "--checkpoint"], ["md", "--packing", "0.1", "--checkpoint"], ["dsmc", "--plot"],
+    ["ratio", "--table"], ["explore", "--cache"], ["sweep"], ["plot"],
+    ["plot", "r.nc", "--x", "alpha", "--out"]])
+def test_an_empty_path_is_refused_not_taken_as_the_current_folder(capsys, tmp_path,
+                                                                 monkeypatch, args):
+    """'' names no file: it was the current folder (reproduce wrote its 26 files there)."""
+    monkeypatch.chdir(tmp_path)
+    code, _, err = cli(capsys, *args, "")
+    assert code == 2 and "give a path, got ''" in one_line(err)
+    assert list(tmp_path.iterdir()) == []
+
+
+
+def test_reproduce_in_python_refuses_an_empty_folder_name(tmp_path, monkeypatch):
+    from granmix._reproduce import reproduce
+
+    monkeypatch.chdir(tmp_path)
+    for kwargs in ({"out": ""}, {"out": tmp_path / "o", "cache_dir": ""}):
+        with pytest.raises(ParameterError, match="give a folder path, got ''"):
+            reproduce(quick=True, dsmc=False, **kwargs)
+    assert list(tmp_path.iterdir()) == []

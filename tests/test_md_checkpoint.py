@@ -177,3 +177,19 @@ def test_checkpoint_of_an_older_format_is_refused_with_one_line():
     with pytest.raises(ParameterError, match=f"format version {old}, this granmix reads version "
                                              f"{now}"):
         fresh.load_bytes(buf.getvalue())
+
+
+@pytest.mark.parametrize("engine", ["md", "dsmc"])
+def test_an_unusable_checkpoint_name_is_one_checkpoint_error(engine, tmp_path, capsys):
+    """A name longer than the file system allows (ENAMETOOLONG on its first stat)
+    is refused as the checkpoint's error, the same for both engines, before any work."""
+    from granmix.cli import main
+
+    name = str(tmp_path / ("x" * 300))
+    extra = ["--packing", "0.1"] if engine == "md" else []
+    with pytest.raises(SystemExit) as info:
+        main([engine, "--mass", "1", "2", "--alpha", "0.9", *extra, "--particles", "200",
+              "--collisions", "4", "--burn-in", "1", "-q", "--checkpoint", name])
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and err.count("\n") == 1
+    assert err.startswith("Error: checkpoint: cannot write ") and "name too long" in err

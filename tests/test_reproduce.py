@@ -82,6 +82,50 @@ def test_quick_run_writes_every_file(quick):
     assert wall < 60, f"--quick took {wall:.1f} s"
 
 
+def test_every_written_file_is_recognised_as_granmix_s(quick):
+    """The quick run's folder passes its own ownership test file by file (each
+    image carries the mark, each table and the report their headers), so that a
+    second run may replace them; and output_names lists exactly the files written."""
+    from granmix._atomic import is_our_figure
+    from granmix._reproduce import check_output_folder, output_names
+    from granmix.figures import build_figures
+
+    out = quick[0]
+    names = output_names(build_figures(True))
+    assert sorted(names) == sorted(p.name for p in out.iterdir())
+    report = out / "report.md"
+    kept = report.read_bytes()
+    try:
+        report.unlink()  # not a reproduction's folder now: each file must be ours
+        check_output_folder(out, names)
+    finally:
+        report.write_bytes(kept)
+    assert all(is_our_figure(out / n) for n in names if n.endswith((".png", ".pdf")))
+
+
+@pytest.mark.parametrize("name", ["report.md", "fig1_elastic_bath.png", "fig2_equal_alpha.csv"])
+def test_a_users_file_in_the_folder_is_never_replaced(tmp_path, name):
+    """A file of one of the reproduction's names that granmix did not write stops the
+    run before any work (one line naming out, exit 2), unless --force; a folder of an
+    earlier reproduction (its report.md) is granmix's, figures without the mark too."""
+    out = tmp_path / "paper"
+    out.mkdir()
+    mine = out / name
+    mine.write_bytes(b"my own work")
+    proc, _ = _granmix("reproduce", "--quick", "--no-dsmc", "--out", str(out), "--no-progress")
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
+    assert proc.stderr.startswith(f"Error: out: {mine} exists and was not written by granmix")
+    assert mine.read_bytes() == b"my own work" and sorted(out.iterdir()) == [mine]
+    proc, _ = _granmix("reproduce", "--quick", "--no-dsmc", "--out", str(out), "--no-progress",
+                       "--force")
+    assert proc.returncode == 0 and mine.read_bytes() != b"my own work"
+    # an earlier reproduction's folder: its unmarked figure is replaced without --force
+    (out / "fig3_same_material.png").write_bytes(b"an old, unmarked figure")
+    proc, _ = _granmix("reproduce", "--quick", "--no-dsmc", "--out", str(out), "--no-progress")
+    assert proc.returncode == 0, proc.stderr
+    assert (out / "fig3_same_material.png").read_bytes()[:4] == b"\x89PNG"
+
+
 @pytest.mark.parametrize("stem", STEMS)
 def test_csv_theory_equals_steady_state(quick, stem):
     """Every 16th theory row of every figure CSV, against steady_state called directly."""

@@ -178,12 +178,49 @@ def test_changed_spec_is_refused_unless_force(small, tmp_path, capsys):
     assert np.all(fresh["dsmc_seed"].values[done] != ds["dsmc_seed"].values[done])
 
 
-def test_foreign_output_file_is_refused(tmp_path):
+def test_foreign_output_file_is_refused(tmp_path, capsys):
+    """A user's file at OUT or at its CSV is refused before anything is made
+    (no store folder beside it), as every writer refuses; --force replaces it."""
+    from granmix.errors import OutputError
+
     spec = parse_spec(SPEC)
     out = tmp_path / "x.nc"
     out.write_text("not a netCDF file")
-    with pytest.raises(StoreError, match="different spec"):
+    with pytest.raises(OutputError, match="x.nc exists and was not written by granmix"):
         run_sweep(spec, out, workers=1)
+    assert out.read_text() == "not a netCDF file"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.nc"]
+    # the CSV table: a user's table of that name is refused too, through the CLI
+    path = tmp_path / "s.toml"
+    path.write_text(SPEC)  # refused before its DSMC points run
+    table = tmp_path / "y.csv"
+    table.write_text("my,own\n1,2\n")
+    with pytest.raises(SystemExit) as info:
+        main(["sweep", str(path), "--out", str(tmp_path / "y.nc"), "--csv", "-q",
+              "--no-progress"])
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and err.count("\n") == 1
+    assert err.startswith("Error: csv: ") and "--force" in err
+    assert table.read_text() == "my,own\n1,2\n" and not (tmp_path / "y.nc").exists()
+    ds = run_sweep(spec, out, workers=1, force=True)
+    assert open_results(out).attrs["spec_hash"] == spec.hash == ds.attrs["spec_hash"]
+
+
+def test_public_writers_refuse_a_users_file(small, tmp_path):
+    from granmix.errors import OutputError
+    from granmix.sweep import write_csv, write_netcdf
+
+    _, _, ds = small
+    for writer, name in ((write_netcdf, "mine.nc"), (write_csv, "mine.csv")):
+        mine = tmp_path / name
+        mine.write_text("my data")
+        with pytest.raises(OutputError, match="was not written by granmix"):
+            writer(ds, mine)
+        assert mine.read_text() == "my data"
+        writer(ds, mine, force=True)
+        writer(ds, mine)  # granmix's own file now: replaced without force
+    assert open_results(tmp_path / "mine.nc").attrs["spec_hash"] == ds.attrs["spec_hash"]
+    assert (tmp_path / "mine.csv").read_text().startswith("index,")
 
 
 def test_store_is_locked_while_a_sweep_writes(tmp_path):

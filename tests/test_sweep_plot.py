@@ -79,3 +79,30 @@ def test_cli_errors(results, capsys, args, message):
 def test_missing_results_file(tmp_path, capsys):
     assert run(["plot", str(tmp_path / "none.nc"), "--x", "alpha"]) == 2
     assert capsys.readouterr().err.startswith("Error: results: ")
+
+
+@pytest.mark.parametrize("suffix", [".png", ".pdf", ".svg"])
+def test_a_users_image_is_never_replaced(results, tmp_path, capsys, suffix):
+    from granmix._atomic import is_our_figure
+
+    mine = tmp_path / f"mine{suffix}"
+    mine.write_bytes(b"my own figure")
+    link = tmp_path / f"link{suffix}"
+    link.symlink_to(mine)
+    for target in (mine, link):
+        assert run(["plot", str(results), "--x", "alpha", "--out", str(target)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "was not written by granmix" in err and "--force" in err
+        assert mine.read_bytes() == b"my own figure" and link.is_symlink()
+    # granmix's own figure (its mark in the metadata) is replaced without --force
+    ours = tmp_path / f"ours{suffix}"
+    assert run(["plot", str(results), "--x", "alpha", "--out", str(ours)]) == 0
+    first = ours.read_bytes()
+    assert is_our_figure(ours) and not is_our_figure(mine)
+    assert run(["plot", str(results), "--x", "mass_ratio", "--out", str(ours)]) == 0
+    assert ours.read_bytes() != first
+    # --force replaces the user's file, through the symlink (the link stays)
+    assert run(["plot", str(results), "--x", "alpha", "--out", str(link), "--force"]) == 0
+    assert link.is_symlink() and is_our_figure(mine)
+    assert run(["plot", str(results), "--x", "alpha", "--out", ""]) == 2
+    assert "Error: Invalid value for '--out': give a path, got ''" in capsys.readouterr().err

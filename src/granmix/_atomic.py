@@ -67,6 +67,8 @@ def resolve_target(path, param: str = "out") -> tuple[Path, str]:
     ``"stream"`` (a character device or a FIFO, written to directly); raises
     :class:`OutputError` for a folder, a block device or a socket.
     """
+    if not os.fspath(path):
+        raise OutputError(param, "give a file path, got ''")
     target = Path(os.path.realpath(os.fspath(path)))
     try:
         st = os.stat(target)
@@ -258,9 +260,11 @@ def check_writable(path, *, param: str = "out", overwrite=None, force: bool = Fa
 
     Makes the same checks (symlinks, devices, ``overwrite``) and writes and
     deletes a trial file of one 4 KiB block next to the target, so that a
-    read-only or full file system is found now rather than after the work.
-    ``regular``: the file is read back later (a checkpoint, a store's netCDF), so
-    a device or a FIFO, which would be read without end or block, is refused.
+    read-only or full file system is found now rather than after the work.  It
+    leaves nothing behind: the folders it made for the trial are taken away
+    again (the writer makes them when it writes).  ``regular``: the file is read
+    back later (a checkpoint, a store's netCDF), so a device or a FIFO, which
+    would be read without end or block, is refused.
     """
     target, kind = resolve_target(path, param)
     if kind == "stream":
@@ -273,6 +277,11 @@ def check_writable(path, *, param: str = "out", overwrite=None, force: bool = Fa
         raise OutputError(param, f"{path} exists and was not written by granmix; use --force "
                                  "to replace it, or choose another file")
     tmp = None
+    made = []  # the folders the trial makes, deepest first: taken away after it
+    folder = target.parent
+    while not os.path.lexists(folder) and folder != folder.parent:
+        made.append(folder)
+        folder = folder.parent
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".probe",
@@ -287,6 +296,9 @@ def check_writable(path, *, param: str = "out", overwrite=None, force: bool = Fa
         if tmp is not None:
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
+        for empty in made:  # a refused run leaves no empty folders behind
+            with contextlib.suppress(OSError):
+                empty.rmdir()
 
 
 def is_ours_prefix(*prefixes: bytes):
@@ -301,11 +313,35 @@ def is_ours_prefix(*prefixes: bytes):
     return test
 
 
+#: the mark a figure written by granmix carries in its metadata (PNG Software,
+#: PDF and SVG Creator): no version and no date, so that a figure is reproducible,
+#: and a figure of granmix is told from a user's image of the same name
+FIGURE_MARK = "granmix"
 #: savefig options per format: no dates or versions, so that a figure is reproducible
-_FIGURE_OPTIONS = {"png": {"dpi": 150, "metadata": {"Software": None}},
+_FIGURE_OPTIONS = {"png": {"dpi": 150, "metadata": {"Software": FIGURE_MARK}},
                    "pdf": {"metadata": {"CreationDate": None, "Producer": None,
-                                        "Creator": None}},
-                   "svg": {"metadata": {"Date": None, "Creator": None}}}
+                                        "Creator": FIGURE_MARK}},
+                   "svg": {"metadata": {"Date": None, "Creator": FIGURE_MARK}}}
+#: where each format keeps the mark: PNG and SVG near the start, PDF near the end
+_FIGURE_MARKS = (b"tEXtSoftware\x00" + FIGURE_MARK.encode(),
+                 b"<dc:title>" + FIGURE_MARK.encode() + b"</dc:title>",
+                 b"/Creator (" + FIGURE_MARK.encode() + b")")
+
+
+def is_our_figure(target: Path) -> bool:
+    """An ``overwrite`` test for images: the existing file is empty or carries
+    :data:`FIGURE_MARK` where :func:`save_figure` puts it (in its first or last
+    8 KiB), so that a user's image of the same name is never replaced."""
+    try:
+        with open(target, "rb") as fh:
+            head = fh.read(8192)
+            fh.seek(0, os.SEEK_END)
+            size = fh.tell()
+            fh.seek(max(0, size - 8192))
+            tail = fh.read(8192)
+    except OSError:
+        return False
+    return head == b"" or any(mark in head or mark in tail for mark in _FIGURE_MARKS)
 
 
 def save_figure(fig, path, *, param: str = "out", **options) -> None:

@@ -51,8 +51,10 @@ FULL_DSMC = RunSize(particles=50000, collisions=200)
 
 
 def default_cache_dir() -> Path:
-    """``$GRANMIX_CACHE`` or ``.granmix-cache`` in the working folder; points go in ``dsmc/``."""
-    return Path(os.environ.get("GRANMIX_CACHE", DEFAULT_CACHE))
+    """``$GRANMIX_CACHE`` (where set and not empty) or ``.granmix-cache`` in the working
+    folder; points go in ``dsmc/``.  An empty variable is unset: it names no folder
+    (not the working folder itself)."""
+    return Path(os.environ.get("GRANMIX_CACHE", "") or DEFAULT_CACHE)
 
 
 # ------------------------------------------------------------------ quoted numbers
@@ -149,11 +151,54 @@ def _quoted_cases(quick: bool) -> list[Case]:
     return [] if quick else [q.case for q in QUOTED]
 
 
+#: the first line of report.md: a folder whose report.md starts so is a reproduction's
+REPORT_TITLE = "# granmix reproduction of Barrat and Trizac (2002)"
+#: the first columns of the CSV tables a reproduction writes (figures 1-6, quoted
+#: numbers, figures 7-8)
+_TABLE_HEADS = (b"figure,panel,", b"description,heating,quoted,",
+                b"heating,mass_ratio,diameter_ratio,")
+
+
+def output_names(specs) -> list[str]:
+    """The files a reproduction writes into its folder, by name."""
+    from granmix.figures._validity import FIG7_STEM, FIG8_STEM
+
+    stems = [spec.stem for spec in specs] + [FIG7_STEM, FIG8_STEM]
+    return ([f"{stem}.{ext}" for stem in stems for ext in ("png", "pdf", "csv")]
+            + ["quoted_numbers.csv", "report.md"])
+
+
+def check_output_folder(out: Path, names, force: bool = False) -> None:
+    """Refuse (OutputError naming ``out``) to write into a folder where a file of one
+    of ``names`` exists that granmix did not write, unless ``force``.  A folder whose
+    report.md is a reproduction's is granmix's (its figures may predate the figures'
+    mark); otherwise each such file must be empty or carry granmix's mark (images) or
+    header (tables, report)."""
+    from granmix._atomic import is_our_figure, is_ours_prefix
+    from granmix.errors import OutputError
+
+    if force:
+        return
+    report_ours = is_ours_prefix(REPORT_TITLE.encode())
+    if (out / "report.md").is_file() and report_ours(out / "report.md"):
+        return
+    tables = is_ours_prefix(*_TABLE_HEADS)
+    for name in names:
+        path = out / name
+        if not path.exists():
+            continue
+        ours = (report_ours if name == "report.md" else
+                tables if name.endswith(".csv") else is_our_figure)
+        if not path.is_file() or not ours(path):
+            raise OutputError("out", f"{path} exists and was not written by granmix; use "
+                                     "--force to replace it, or choose another folder")
+
+
 def reproduce(out=DEFAULT_OUT, *, quick: bool = False, cache_dir=None, use_cache: bool = True,
               fresh: bool = False, workers: int | None = None, seed: int = 2002,
               dsmc: bool = True, settings: RunSize | None = None,
               point_function=run_task, progress: bool = False,
-              log=None) -> Reproduction:
+              log=None, force: bool = False) -> Reproduction:
     """Write the six figures (PNG, PDF, CSV), ``quoted_numbers.csv`` and ``report.md``.
 
     Parameters
@@ -168,6 +213,8 @@ def reproduce(out=DEFAULT_OUT, *, quick: bool = False, cache_dir=None, use_cache
     dsmc : False draws theory only.
     settings : DSMC run length per point (default QUICK_DSMC or FULL_DSMC).
     log : callable(str) for one-line progress messages (default: none).
+    force : replace files of the reproduction's names in ``out`` that granmix did
+        not write (by default refused before any work, see :func:`check_output_folder`).
     """
     t_start = time.perf_counter()
     if workers is not None and workers < 1:
@@ -175,6 +222,9 @@ def reproduce(out=DEFAULT_OUT, *, quick: bool = False, cache_dir=None, use_cache
     from granmix._atomic import check_writable
     from granmix._procs import checked_workers
 
+    for name, value in (("out", out), ("cache", cache_dir)):
+        if value is not None and not os.fspath(value):  # not the current folder
+            raise ParameterError(name, "give a folder path, got ''")
     out = Path(out)
     # before any work: a read-only or full output or cache is one line, not a lost run
     check_writable(out / "report.md", param="out")
@@ -191,6 +241,7 @@ def reproduce(out=DEFAULT_OUT, *, quick: bool = False, cache_dir=None, use_cache
     t0 = time.perf_counter()
     specs = build_figures(quick)
     run.timings["theory_s"] = time.perf_counter() - t0
+    check_output_folder(out, output_names(specs), force)  # before the DSMC points
 
     cases = [c for spec in specs for c in spec.cases()] + _quoted_cases(quick)
     if dsmc and cases:
@@ -285,7 +336,7 @@ def _fmt(x, digits=4):
 
 def _report(run: Reproduction, specs) -> str:
     lines = [
-        "# granmix reproduction of Barrat and Trizac (2002)",
+        REPORT_TITLE,
         "",
         f"granmix {__version__}; mode: {'quick' if run.quick else 'full'}; "
         "3D, Boltzmann limit (chi_ij = 1), Gaussian kinetic theory (eq:T1T2) solved by "

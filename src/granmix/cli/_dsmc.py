@@ -7,7 +7,7 @@ import sys
 import click
 import numpy as np
 
-from granmix.cli._options import (dump_json, heating_from_options, mixture_from_options,
+from granmix.cli._options import (PathParam, dump_json, heating_from_options, mixture_from_options,
                                  species_options)
 
 
@@ -33,19 +33,20 @@ from granmix.cli._options import (dump_json, heating_from_options, mixture_from_
                    "cheaper) or Gaussian.")
 @click.option("--samples", type=float, default=1.0, show_default=True,
               help="Interval of the reported time series, collisions per particle.")
-@click.option("--checkpoint", type=click.Path(dir_okay=False), default=None,
+@click.option("--checkpoint", type=PathParam(dir_okay=False), default=None,
               help="Write the full state here, atomically (replica K of several: FILE.rK).")
 @click.option("--checkpoint-interval", "checkpoint_interval", type=float, default=10.0,
               show_default=True, help="Wall seconds between checkpoint writes.")
 @click.option("--resume", is_flag=True,
               help="Continue from --checkpoint (starts afresh if the file does not exist).")
 @click.option("--force", is_flag=True,
-              help="Replace a --checkpoint file that is not a checkpoint of this run.")
+              help="Replace a --checkpoint file that is not a checkpoint of this run, or a "
+                   "--plot image that granmix did not write.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar, no messages.")
 @click.option("--json", "as_json", is_flag=True, help="JSON output.")
 @click.option("--series/--no-series", default=True, show_default=True,
               help="Include time series and histograms in the JSON output.")
-@click.option("--plot", "plot", type=click.Path(dir_okay=False), default=None,
+@click.option("--plot", "plot", type=PathParam(dir_okay=False), default=None,
               help="Draw the velocity distributions against the Gaussian into this "
                    ".png, .pdf or .svg file.")
 def dsmc(dim, mass, diameter, number_density, alpha, chi, packing, heating, noise, temperature, bath,
@@ -69,9 +70,11 @@ def dsmc(dim, mass, diameter, number_density, alpha, chi, packing, heating, nois
     if resume and checkpoint is None:
         raise ParameterError("resume", "--resume needs --checkpoint FILE")
     if plot is not None:
+        from granmix._atomic import check_writable, is_our_figure
         from granmix.figures._sweep_plot import figure_suffix
 
-        figure_suffix(plot, "plot")
+        figure_suffix(plot, "plot")  # before the run: a bad name, an unwritable or a user's file
+        check_writable(plot, param="plot", overwrite=is_our_figure, force=force)
     kwargs = {}
     if step is not None:
         kwargs["step"] = step
@@ -89,7 +92,7 @@ def dsmc(dim, mass, diameter, number_density, alpha, chi, packing, heating, nois
         from granmix.figures._sweep_plot import write_figure
         from granmix.figures import plot_velocity_distributions
 
-        write_figure(plot_velocity_distributions(result), plot, "plot")
+        write_figure(plot_velocity_distributions(result), plot, "plot", force=force)
         if not quiet:
             click.echo(f"wrote {plot}", err=True)
     if as_json:

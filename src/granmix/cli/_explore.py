@@ -8,6 +8,7 @@ from pathlib import Path
 
 import click
 
+from granmix.cli._options import PathParam
 from granmix.errors import ParameterError
 
 
@@ -50,7 +51,7 @@ def serve(host: str = "127.0.0.1", port: int = 0, *, open_browser: bool = True,
               help="Port to listen on (0: a free port, printed).")
 @click.option("--no-browser", "no_browser", is_flag=True,
               help="Only print the URL, do not open a browser.")
-@click.option("--cache", "cache", type=click.Path(file_okay=False), default=None,
+@click.option("--cache", "cache", type=PathParam(file_okay=False), default=None,
               help="DSMC cache folder (default: $GRANMIX_CACHE or .granmix-cache, as "
                    "granmix reproduce; points go in its dsmc/).")
 @click.option("--no-cache", "no_cache", is_flag=True, help="Run DSMC checks without a cache.")

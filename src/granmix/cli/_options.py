@@ -25,6 +25,17 @@ _POWER_KEY = "granmix.power"
 CHI_CHOICES = ("boltzmann", "bmcsl", "jenkins-mancini")
 
 
+class PathParam(click.Path):
+    """A file or folder argument (``click.Path``) that refuses the empty string, which
+    would otherwise name the current folder (a write there, or a folder where a file
+    is meant): "give a path, got ''"."""
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, str) and not value:
+            self.fail("give a path, got ''", param, ctx)
+        return super().convert(value, param, ctx)
+
+
 def parse_floats(name: str, text) -> list[float]:
     """Split '1 3.6' or '1,3.6' into floats; a bad token names the option."""
     if text is None:

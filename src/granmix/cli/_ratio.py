@@ -6,20 +6,20 @@ import sys
 
 import click
 
-from granmix.cli._options import (dump_json, heating_from_options, mixture_from_options,
+from granmix.cli._options import (PathParam, dump_json, heating_from_options, mixture_from_options,
                                  species_options)
 from granmix.errors import ParameterError
 from granmix.theory import CLOSURES, steady_state
 
 @click.command()
 @species_options
-@click.option("--table", "table", type=click.Path(dir_okay=False), default=None,
+@click.option("--table", "table", type=PathParam(dir_okay=False), default=None,
               help="CSV of parameter points, one per row (columns: mass<i>, diameter<i>, "
                    "number_density<i>, alpha, alpha<ij>, dim, heating, chi, packing, noise, "
                    "temperature, bath, tracer); "
                    "missing columns take this command's other options.  Exit 1 if a row has "
                    "no steady state (all rows are written, with success and message).")
-@click.option("--out", "out", type=click.Path(dir_okay=False), default=None,
+@click.option("--out", "out", type=PathParam(dir_okay=False), default=None,
               help="With --table: write the results here (default: standard output).")
 @click.option("--force", is_flag=True,
               help="With --out: replace a file that is not a granmix results table.")

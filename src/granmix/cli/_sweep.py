@@ -8,13 +8,14 @@ from pathlib import Path
 
 import click
 
+from granmix.cli._options import PathParam
 from granmix.mixture import ParameterError
 from granmix._procs import Terminated
 
 
 @click.command()
-@click.argument("spec", type=click.Path(dir_okay=False))
-@click.option("--out", "out", type=click.Path(dir_okay=False), default=None,
+@click.argument("spec", type=PathParam(dir_okay=False))
+@click.option("--out", "out", type=PathParam(dir_okay=False), default=None,
               help="netCDF file to write (default: SPEC's name with suffix .nc, in the current "
                    "folder). Finished points "
                    "are kept in OUT.points/ so that a rerun resumes.")
@@ -23,12 +24,13 @@ from granmix._procs import Terminated
               help="Local processes for DSMC points (default: all cores).")
 @click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
               help="Run DSMC points on this Dask distributed scheduler instead.")
-@click.option("--scheduler-file", "scheduler_file", type=click.Path(dir_okay=False),
+@click.option("--scheduler-file", "scheduler_file", type=PathParam(dir_okay=False),
               default=None, help="Run DSMC points on the Dask cluster of this scheduler file.")
 @click.option("--connect-timeout", "connect_timeout", type=float, default=30.0, show_default=True,
               help="Seconds to wait for the Dask scheduler.")
 @click.option("--force", is_flag=True,
-              help="If OUT holds the results of another spec, discard them and start afresh.")
+              help="If OUT holds the results of another spec, discard them and start afresh; "
+                   "replace an OUT (or its --csv table) that granmix did not write.")
 @click.option("--progress/--no-progress", default=True, show_default=True,
               help="Progress bar on stderr (points done, left, time left).")
 @click.option("--quiet", "-q", is_flag=True, help="No status lines.")

@@ -8,6 +8,7 @@ Drawn on an Agg canvas without pyplot, so it works on headless machines.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -233,38 +234,42 @@ def plot_departure_map(ds, x: str, y: str, closure: str = "gaussian", *, select=
 
 
 def save_sweep_plot(ds, out, x: str, hue: str | None = None, *, departure: str | None = None,
-                    **kwargs) -> Path:
+                    force: bool = False, **kwargs) -> Path:
     """Draw with :func:`plot_sweep` (or, with ``departure`` = a closure name,
     :func:`plot_departure_map` over ``x`` and ``hue``) and write ``out`` (.png at
-    150 dpi, .pdf or .svg)."""
-    from granmix._atomic import check_writable
+    150 dpi, .pdf or .svg).  An existing ``out`` that granmix did not write (an
+    image without its mark) is refused before drawing, unless ``force``."""
+    from granmix._atomic import check_writable, is_our_figure
 
     figure_suffix(out)  # refuse a bad name or an unwritable target before drawing
-    check_writable(out, param="out")
+    check_writable(out, param="out", overwrite=is_our_figure, force=force)
     if departure is not None:
         kwargs.pop("logx", None)
         fig = plot_departure_map(ds, x, hue, departure, **kwargs)
     else:
         fig = plot_sweep(ds, x, hue, **kwargs)
-    return write_figure(fig, out)
+    return write_figure(fig, out, force=force)
 
 
 def figure_suffix(out, option: str = "out") -> str:
     """The image format of file name ``out`` (png, pdf or svg); ParameterError otherwise."""
+    if not os.fspath(out):
+        raise ParameterError(f"{option}: give a file path, got ''")
     suffix = Path(out).suffix.lower()
     if suffix not in (".png", ".pdf", ".svg"):
         raise ParameterError(f"{option}: {Path(out).name}: give a .png, .pdf or .svg file name")
     return suffix
 
 
-def write_figure(fig, out, option: str = "out") -> Path:
+def write_figure(fig, out, option: str = "out", force: bool = False) -> Path:
     """Write ``fig`` to ``out`` atomically (:func:`granmix._atomic.save_figure`): .png at
-    150 dpi, .pdf or .svg, without creation dates (the same figure gives the same bytes)."""
-    from granmix._atomic import save_figure
+    150 dpi, .pdf or .svg, without creation dates (the same figure gives the same bytes).
+    An existing file that granmix did not write is refused (OutputError) unless ``force``."""
+    from granmix._atomic import is_our_figure, save_figure
 
     out = Path(out)
     figure_suffix(out, option)
-    save_figure(fig, out, param=option)
+    save_figure(fig, out, param=option, overwrite=is_our_figure, force=force)
     return out
 
 

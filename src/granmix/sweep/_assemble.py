@@ -27,6 +27,7 @@ import xarray as xr
 from granmix._atomic import atomic_open, atomic_path
 from granmix._labels import VOCABULARY
 from granmix.sweep._spec import SweepSpec
+from granmix.sweep._store import is_sweep_output, is_sweep_table
 
 __all__ = ["assemble", "write_netcdf", "write_csv", "open_results", "CONVENTIONS",
            "FILL_INT", "coordinates", "global_attributes", "point_variables", "csv_columns",
@@ -260,11 +261,12 @@ def assemble(spec: SweepSpec, theory: dict | None, points: dict) -> xr.Dataset:
     return xr.Dataset(data, coords=coordinates(spec), attrs=global_attributes(spec))
 
 
-def write_netcdf(ds: xr.Dataset, path) -> None:
-    """Write ``ds`` to ``path`` (h5netcdf) atomically."""
+def write_netcdf(ds: xr.Dataset, path, *, force: bool = False) -> None:
+    """Write ``ds`` to ``path`` (h5netcdf) atomically.  An existing file that is
+    no granmix sweep's netCDF is refused (OutputError) unless ``force``."""
     _check_dataset(ds)
     path = Path(path)
-    with atomic_path(path) as tmp:
+    with atomic_path(path, overwrite=is_sweep_output, force=force) as tmp:
         ds.to_netcdf(tmp, engine="h5netcdf")
 
 
@@ -316,11 +318,13 @@ def _check_dataset(ds) -> None:
         raise ParameterError("ds", f"give an xarray.Dataset of a sweep, got {type(ds).__name__}")
 
 
-def write_csv(ds: xr.Dataset, path) -> None:
+def write_csv(ds: xr.Dataset, path, *, force: bool = False) -> None:
     """A flat table: one row per grid point, one column per axis and per value.
 
     Per-species variables give one column per species (``temperatures_1``,
-    ...), collision counts one per pair (``dsmc_collision_counts_12``).
+    ...), collision counts one per pair (``dsmc_collision_counts_12``).  An
+    existing file without a sweep table's header is refused (OutputError)
+    unless ``force``.
     """
     _check_dataset(ds)
     dims = [d for d in ds.attrs.get("axes", "").split() if d]
@@ -334,7 +338,7 @@ def write_csv(ds: xr.Dataset, path) -> None:
         arr = var.transpose(*dims, *extra).values.reshape((size,) + tuple(ds.sizes[d] for d in extra))
         variables.append((name, arr))
     columns, values = csv_columns(np.arange(size), axes, variables)
-    with atomic_open(path, "w", newline="") as fh:
+    with atomic_open(path, "w", newline="", overwrite=is_sweep_table, force=force) as fh:
         write_csv_rows(fh, values, header=columns)
 
 

@@ -22,7 +22,7 @@ from granmix.runs import DEFAULT_ENGINE, Task, make_executor, record_check, run_
 from granmix.sweep import _grid as grid_module
 from granmix.sweep._grid import Grid, check_grid_memory, theory_shape_check
 from granmix.sweep._spec import SweepSpec, load_spec
-from granmix.sweep._store import PointStore, store_path
+from granmix.sweep._store import PointStore, is_sweep_output, is_sweep_table, store_path
 
 __all__ = ["run_sweep", "evaluate_point", "dsmc_tasks", "DEFAULT_ENGINE", "point_check",
            "theory_check"]
@@ -80,7 +80,9 @@ def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = 
     scheduler, scheduler_file, client : run DSMC on an existing Dask cluster
         instead (address ``tcp://HOST:PORT``, a scheduler file, or a Client).
     connect_timeout : seconds to wait for the scheduler.
-    force : discard the results of a different spec in ``out`` instead of refusing.
+    force : discard the results of a different spec in ``out`` instead of refusing, and
+        replace an ``out`` (or ``csv``) that is not a granmix sweep's file (refused, as
+        OutputError, before anything is made).
     progress : show a progress bar on stderr.
     csv : also write a flat table to this path (True: ``out`` with suffix .csv).
     engine : the DSMC function, ``"module:function"``.
@@ -129,9 +131,11 @@ def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = 
                                     f"{out}; give --out a .nc name")
     from granmix._atomic import check_free_space, check_writable, remove_stale_temps
 
-    check_writable(out, param="out", regular=True)  # read back: resume, ownership
+    # read back (resume, ownership); a file that is no sweep's output is refused
+    # here, before its store folder is made, unless force
+    check_writable(out, param="out", regular=True, overwrite=is_sweep_output, force=force)
     if csv_path is not None:
-        check_writable(csv_path, param="csv")
+        check_writable(csv_path, param="csv", overwrite=is_sweep_table, force=force)
     if not spec.validated:
         # output the disk cannot hold is refused before every point is built, which
         # for a huge grid takes hours (and again below, with the store open)
@@ -182,9 +186,9 @@ def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = 
                            progress=progress)
             return open_results(out, load=False)
         ds = assemble(spec, store.load_theory(theory_ok) if spec.theory else None, points)
-        write_netcdf(ds, out)
+        write_netcdf(ds, out, force=True)  # its owner was checked at the start
         if csv_path is not None:
-            write_csv(ds, csv_path)
+            write_csv(ds, csv_path, force=True)
     return ds
 
 

@@ -100,6 +100,28 @@ class PointStore(Store):
         return read_record(self.path(self.point_name(index)), full_check)
 
 
+def is_sweep_output(out: Path) -> bool:
+    """An ``overwrite`` test (:func:`granmix._atomic.check_writable`): the existing
+    ``out`` is empty or a netCDF file of a granmix sweep (it has a spec hash)."""
+    try:
+        if Path(out).stat().st_size == 0:
+            return True
+    except OSError:
+        return False
+    return _output_hash(Path(out)) != "unknown"
+
+
+def is_sweep_table(path: Path) -> bool:
+    """An ``overwrite`` test for a sweep's CSV table: empty, or its header (the
+    ``index`` column, the axes, then result columns ending in ``_success``)."""
+    try:
+        with open(path, encoding="utf-8", errors="replace") as fh:
+            first = fh.readline(1 << 16)
+    except OSError:
+        return False
+    return first.strip() == "" or (first.startswith("index,") and "_success" in first)
+
+
 def _output_hash(out: Path) -> str | None:
     try:
         import h5netcdf
