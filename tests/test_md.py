@@ -236,6 +236,41 @@ def test_tc_rule_keeps_a_dense_very_inelastic_run_going():
     assert rep.min_gap() > -1e-9
 
 
+def test_a_run_the_tc_rule_changed_is_no_answer():
+    """The TC rule acting on more than TC_LIMIT of the collisions (a tc of 0.05
+    mean free times: about 8 %) makes the result a failure that says why; the
+    default tc in a dilute gas never acts."""
+    from granmix.md import TC_LIMIT
+
+    mix = Mixture.binary(2.0, restitution=0.9, packing=0.1)
+    kw = dict(particles=300, collisions=8, burn_in=2, seed=1)
+    res = simulate(mix, WhiteNoise(), tc=0.05, **kw)
+    share = res.run.tc_collisions / res.run.collisions_total
+    assert share > TC_LIMIT and not res.success
+    assert res.message.startswith("the TC rule made") and "lower tc" in res.message
+    ok = simulate(mix, WhiteNoise(), **kw)
+    assert ok.run.tc_collisions == 0 and ok.success
+    assert not any("TC rule" in m for m in ok.messages)
+
+
+def test_an_overlap_is_no_answer(monkeypatch):
+    """An overlap seen at a sample of the pairs fails the run (success False,
+    the first reason), never a result with only a message."""
+    import granmix.md._engine as EN
+
+    real = EN.Replica._sample_pairs
+
+    def overlapping(self):
+        real(self)
+        self.gap[0] = min(self.gap[0], -0.01)
+
+    monkeypatch.setattr(EN.Replica, "_sample_pairs", overlapping)
+    mix = Mixture.binary(2.0, restitution=0.9, packing=0.1)
+    res = simulate(mix, WhiteNoise(), particles=300, collisions=8, burn_in=2, seed=1)
+    assert not res.success and res.message.startswith("overlap found")
+    assert res.structure.min_gap < -1e-9
+
+
 @pytest.mark.parametrize("kwargs,name", [
     (dict(packing=0.6), "packing"), (dict(packing=0.2, dim=4), "dim")])
 def test_bad_input_names_the_parameter(kwargs, name):

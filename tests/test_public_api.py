@@ -27,7 +27,7 @@ PUBLIC = {
                      "RunInfo", "Series", "TheoryComparison", "compare_with_theory",
                      "default_step", "simulate"],
     "granmix.md": ["DEFAULT_BURN_IN", "DEFAULT_STEP", "HOMOGENEITY_LIMIT", "MDResult",
-                   "MDRunInfo", "Structure", "default_kicks", "simulate"],
+                   "MDRunInfo", "Structure", "TC_LIMIT", "default_kicks", "simulate"],
     "granmix.sweep": [
         "Axis", "DEFAULT_ENGINE", "DSMCSettings", "SpecError", "StoreError", "SweepSpec",
         "assemble", "evaluate_point", "load_spec", "open_results", "parse_spec", "run_sweep",

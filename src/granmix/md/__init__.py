@@ -13,9 +13,9 @@ no formula for chi_ij.  See docs/md.md.
 
 from granmix.md._engine import Config, Replica
 from granmix.md._run import (DEFAULT_BURN_IN, DEFAULT_STEP, HOMOGENEITY_LIMIT, MDResult,
-                             MDRunInfo, Structure, default_kicks, simulate)
+                             MDRunInfo, Structure, TC_LIMIT, default_kicks, simulate)
 
 #: the supported names (tests/test_public_api.py pins them); ``Config``, ``Replica``
 #: and the modules are internal
 __all__ = ["simulate", "MDResult", "MDRunInfo", "Structure", "DEFAULT_BURN_IN", "DEFAULT_STEP",
-           "HOMOGENEITY_LIMIT", "default_kicks"]
+           "HOMOGENEITY_LIMIT", "TC_LIMIT", "default_kicks"]

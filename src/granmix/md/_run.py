@@ -20,6 +20,7 @@ from granmix.dsmc._run import (PROCESS_BYTES, _check_memory, _check_number, _che
                                _run_parallel, _run_replica, check_run_arguments,
                                progress_reporter, replica_checkpoint_path, run_fields,
                                stationarity)
+from granmix._atomic import check_writable
 from granmix.errors import NoSteadyStateError
 from granmix.heating import WhiteNoise
 from granmix.md import _kernels as K
@@ -55,6 +56,10 @@ def default_kicks(mixture: Mixture) -> float:
 #: cells' solid volumes, each over its value for independent particles) above
 #: this over the last half of the production marks the state inhomogeneous
 HOMOGENEITY_LIMIT = 3.0
+
+#: a run in which the TC rule made more than this fraction of the collisions
+#: elastic is not the inelastic mixture asked for: ``success`` False
+TC_LIMIT = 1e-3
 
 
 @dataclass(frozen=True, eq=False, kw_only=True)
@@ -247,7 +252,9 @@ resume, progress, samples, initial_temperatures :
         ``MIN_KICKS`` = 0.01 and at most ``MAX_KICKS`` = 1000 (finite-rate
         kicks raise a2 by about 0.1 (1 - alpha^2)/kicks; gamma is insensitive).
     tc : TC rule (Luding-McNamara): a collision of a particle that collided
-        less than tc / nu_E ago is elastic (counted in ``tc_collisions``).
+        less than tc / nu_E ago is elastic (counted in ``tc_collisions``).  A
+        run in which it acted on more than ``TC_LIMIT`` = 0.1 % of the
+        collisions has ``success`` False (the rule changed the physics).
     recenter : white noise: collisions per particle between two removals of
         the centre-of-mass velocity (temperatures are always measured about it).
     """
@@ -299,7 +306,10 @@ resume, progress, samples, initial_temperatures :
     paths = [None if checkpoint is None else replica_checkpoint_path(checkpoint, k, workers)
              for k in range(workers)]
     for path in paths:
-        header = None if path is None or not path.is_file() else checkpoint_header(path)
+        if path is None:
+            continue
+        check_writable(path, param="checkpoint", regular=True)  # before reading it
+        header = checkpoint_header(path) if path.is_file() else None
         if header is not None and header.get("format") == FORMAT and not force \
                 and header.get("version") != FORMAT_VERSION:
             raise ParameterError("checkpoint", old_format_message(path, header))
@@ -430,11 +440,23 @@ def _combine(mixture, heating, summaries, cfg, seed, particles, workers, message
         messages = list(messages) + [
             f"the state did not stay homogeneous (flow index {flow:.2f}, density index "
             f"{dens:.2f}, limit {HOMOGENEITY_LIMIT}): clusters or vortices; use a smaller box"]
+    failures = []  # each makes the result no answer (success False), first named first
     if gap < -1e-9:
-        messages = list(messages) + [f"overlap found: min (r - sigma)/sigma = {gap:.3g}"]
+        failures.append(f"overlap found: min (r - sigma)/sigma = {gap:.3g}: the dynamics "
+                        f"is not that of hard spheres")
     if tcs:
-        messages = list(messages) + [
-            f"the TC rule made {tcs} collision{'s' if tcs != 1 else ''} elastic"]
+        share = tcs / max(accepted, 1)
+        text = (f"the TC rule made {tcs} collision{'s' if tcs != 1 else ''} elastic "
+                f"({100.0 * share:.2g} % of all)")
+        if share > TC_LIMIT:
+            failures.append(f"{text}, more than {100.0 * TC_LIMIT:g} %: the result is not "
+                            f"that of the inelastic mixture; lower tc")
+        else:
+            messages = list(messages) + [text]
+    if failures:
+        messages = list(messages) + failures
+        if success:
+            success, message = False, failures[0]
     chi_e = s0["chi_enskog"]
     return MDResult.from_flat(
         temperature_ratio=float(ratio_), temperature_ratio_err=float(ratio_err),
