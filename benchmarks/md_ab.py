@@ -75,6 +75,8 @@ def main(argv=None):
     ap.add_argument("--ratio", type=float, default=1.0, help="diameter ratio (binary)")
     ap.add_argument("--alpha", type=float, default=1.0, help="restitution coefficient")
     ap.add_argument("--white-noise", action="store_true", help="white-noise heating")
+    ap.add_argument("--sort-every", type=float, default=None,
+                    help="collisions per particle between two spatial sorts (both kernels)")
     ap.add_argument("--new-trajectory", action="store_true",
                     help="the change alters the trajectory: do not compare the end states")
     a = ap.parse_args(argv)
@@ -95,6 +97,10 @@ def main(argv=None):
     rep.fpar[0] = a.melt  # one step of melting, then steps of --coll
     rep.advance(1)
     rep.fpar[0] = a.coll
+    if a.sort_every is not None:  # sorts counted as if made at this rate from the start
+        every = max(1, int(round(a.sort_every * a.particles / 2)))
+        rep.ipar[6] = every
+        rep.tally[K.T_SORT] = rep.tally[K.T_COLL] // every
     rec = [r[:1].copy() for r in rep._rec]
     # each kernel gets the arrays it takes (a derived array the old one lacks is
     # made by the replica; the two kernels must agree on all others)
