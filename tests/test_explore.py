@@ -26,7 +26,7 @@ from granmix.explore import State, build_point, parse_state, to_query
 from granmix.figures._points import point_key
 from granmix.runs import RunSize as DSMCSettings
 from granmix.heating import ElasticBath, Tracer, WhiteNoise
-from granmix.mixture import Mixture
+from granmix.mixture import Mixture, close_packing
 from granmix.theory import steady_state
 
 ISSUE_QUERY = {"dim": "3", "mass": "1,3.6", "alpha": "0.85", "heating": "white-noise"}
@@ -101,6 +101,8 @@ def test_packing_makes_density_a_composition():
     ({"noise": "0"}, "noise", "> 0"),
     ({"xmin": "0.5", "xmax": "0.2"}, "xmax", "larger than xmin"),
     ({"sauce": "1"}, "species", "unknown parameter"),
+    ({"dim": "1" * 400}, "dim", "at most 1000000"),
+    ({"dim": "9" * 5000}, "dim", "not an integer"),
 ])
 def test_bad_values_name_their_control(query, field, words):
     with pytest.raises(FieldError) as info:
@@ -108,6 +110,23 @@ def test_bad_values_name_their_control(query, field, words):
     assert info.value.field == field
     assert words in str(info.value)
     assert str(info.value).split(":")[0].split()[0] in (field, "sauce")
+
+
+@pytest.mark.parametrize("query", [
+    {"packing": "1e308"},  # densities of 1e307: their sum overflowed (a warning, a 500)
+    {"x": "packing"},  # dilute: the packing only sets the density scale, past 1 here
+    {"x": "packing", "xmax": "5"},
+])
+def test_dilute_packing_is_a_density_scale(query):
+    """With chi = 1 the packing fraction is a density scale: gamma does not depend
+    on it, at 1e308 or along the packing axis past close packing, and nothing warns."""
+    base = {"mass": "1,2", "alpha": "0.9", "heating": "white-noise"}
+    ref = compute_curve(build_point(parse_state(base)))
+    curve = compute_curve(build_point(parse_state({**base, **query})))
+    assert curve.temperature_ratio == pytest.approx(ref.temperature_ratio, rel=1e-12)
+    if "x" in query:
+        assert max(curve.x) > close_packing(3)
+        assert np.allclose(np.array(curve.y[0]), ref.temperature_ratio, rtol=1e-12)
 
 
 def test_query_round_trip():

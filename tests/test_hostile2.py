@@ -51,6 +51,42 @@ def test_runs_are_sized_before_they_start(capsys, monkeypatch, args, limit, stat
         assert f"more than the {_size(limit)} available" in one_line(err)
 
 
+@pytest.mark.parametrize("value", ["abc", "nan", "-5", "12 GB"])
+def test_a_memory_limit_that_is_no_number_is_refused_by_name(capsys, monkeypatch, value):
+    """GRANMIX_MEMORY_LIMIT=inf raised OverflowError (a traceback); a limit that is
+    no number was silently ignored."""
+    monkeypatch.setenv("GRANMIX_MEMORY_LIMIT", value)
+    code, _, err = cli(capsys, *DSMC)
+    assert code == 2 and one_line(err).startswith("Error: GRANMIX_MEMORY_LIMIT: must be a number")
+
+
+def test_an_infinite_memory_limit_is_none_and_an_empty_one_is_unset(monkeypatch):
+    from granmix._procs import available_memory
+
+    monkeypatch.setenv("GRANMIX_MEMORY_LIMIT", "1e6")
+    assert available_memory() == 10**6
+    for value in ("inf", "1e400"):  # no limit: nothing is refused for its size
+        monkeypatch.setenv("GRANMIX_MEMORY_LIMIT", value)
+        assert available_memory() is None
+    monkeypatch.setenv("GRANMIX_MEMORY_LIMIT", "")
+    monkeypatch.delenv("GRANMIX_MEMORY_LIMIT")
+    unset = available_memory()
+    monkeypatch.setenv("GRANMIX_MEMORY_LIMIT", " ")
+    assert (available_memory() is None) == (unset is None)
+
+
+def test_an_empty_cache_variable_is_unset(monkeypatch):
+    """GRANMIX_CACHE='' put the reproduction's cache in the working folder itself."""
+    from pathlib import Path
+
+    from granmix._reproduce import DEFAULT_CACHE, default_cache_dir
+
+    monkeypatch.setenv("GRANMIX_CACHE", "")
+    assert default_cache_dir() == Path(DEFAULT_CACHE)
+    monkeypatch.setenv("GRANMIX_CACHE", "elsewhere")
+    assert default_cache_dir() == Path("elsewhere")
+
+
 def test_worker_processes_count_in_the_estimate():
     from granmix.dsmc._run import PROCESS_BYTES, memory_estimate
 

@@ -596,3 +596,52 @@ def test_md_memory_counts_the_neighbour_lists_only_where_they_are_used():
     assert dilute < 2**24 < 2**36 < dense
     res = simulate(mix(0.1), WhiteNoise(), particles=200, collisions=12, burn_in=1)
     assert np.all(np.isfinite(res.temperatures))
+
+
+@pytest.mark.parametrize("big", [10**400, -10**400, 10**5000], ids=["401", "-401", "5001"])
+@pytest.mark.parametrize("engine,param", [
+    *[("dsmc", p) for p in ("particles", "collisions", "burn_in", "seed", "workers",
+                            "samples", "step", "checkpoint_interval")],
+    *[("md", p) for p in ("particles", "seed", "kicks", "tc", "recenter")]])
+def test_an_integer_past_the_float_range_is_refused_by_name(engine, param, big):
+    """math.isfinite of such an integer raised OverflowError (a traceback)."""
+    import granmix.dsmc
+    import granmix.md
+
+    packing = 0.1 if engine == "md" else None
+    mix = Mixture.create([1.0, 2.0], restitution=0.9, packing=packing)
+    run = getattr(granmix, engine).simulate
+    kwargs = {"particles": 200, "collisions": 8, param: big}
+    refused(param, lambda: run(mix, WhiteNoise(), **kwargs))
+
+
+@pytest.mark.parametrize("dim", [10**6 + 1, 10**400, 10**5000], ids=["1e6+1", "401", "5001"])
+def test_a_dimension_past_the_limit_is_refused_by_name(dim):
+    """close_packing(10**400) raised OverflowError; the message prints no
+    integer of thousands of digits (Python refuses to)."""
+    from granmix.mixture import MAX_DIM
+
+    refused("dim", lambda: Mixture.create([1.0, 2.0], restitution=0.9, dim=dim))
+    with pytest.raises(ParameterError, match=f"^dim: at most {MAX_DIM} "):
+        Mixture.create([1.0, 2.0], dim=dim)
+
+
+def test_number_fractions_of_densities_near_the_float_maximum():
+    """Densities of 1e308 summed past the float maximum: NaN fractions and a warning."""
+    mix = Mixture.create([1.0, 2.0], [1.0, 1.0], [1e308, 0.5e308], restitution=0.9)
+    assert np.allclose(mix.number_fraction, [2 / 3, 1 / 3], rtol=1e-15)
+    plain = Mixture.create([1.0, 2.0, 3.0], [1.0, 1.0, 1.0], [1.0, 2.0, 7.0])
+    assert np.array_equal(plain.number_fraction, plain.number_density / 10.0)
+
+
+def test_the_command_line_refuses_an_integer_past_the_float_range():
+    import subprocess
+    import sys
+
+    for option in ("--particles", "--seed"):
+        out = subprocess.run([sys.executable, "-m", "granmix", "dsmc", "--mass", "1", "2",
+                              "--alpha", "0.9", option, "1" + "0" * 400],
+                             capture_output=True, text=True, timeout=120)
+        assert out.returncode == 2 and "Traceback" not in out.stderr
+        lines = out.stderr.strip().splitlines()
+        assert len(lines) == 1 and option[2:] in lines[0] and "401 digits" in lines[0]

@@ -11,11 +11,14 @@ next run.
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import threading
 import time
 import warnings
+
+from granmix.errors import ParameterError, _short
 
 __all__ = ["exit_with_parent", "worker_initializer", "available_cores", "checked_workers",
            "available_memory", "check_fits", "format_bytes", "Terminated",
@@ -104,7 +107,7 @@ def checked_workers(workers: int, what: str = "processes") -> int:
     """
     cores = available_cores()
     if workers > cores:
-        warnings.warn(f"workers: {workers} {what} requested, {cores} cores available; "
+        warnings.warn(f"workers: {_short(workers)} {what} requested, {cores} cores available; "
                       f"using {cores}", RuntimeWarning, stacklevel=2)
         return cores
     return workers
@@ -112,13 +115,22 @@ def checked_workers(workers: int, what: str = "processes") -> int:
 
 def available_memory() -> int | None:
     """Bytes of memory available to a new computation (MemAvailable of /proc/meminfo, or
-    the GRANMIX_MEMORY_LIMIT environment variable in bytes where set); None if unknown."""
-    limit = os.environ.get("GRANMIX_MEMORY_LIMIT")
+    the GRANMIX_MEMORY_LIMIT environment variable in bytes where set and not empty,
+    ``inf`` for no limit); None if unknown.  A limit that is no number of bytes is a
+    ParameterError naming the variable, never ignored."""
+    limit = os.environ.get("GRANMIX_MEMORY_LIMIT", "").strip()
     if limit:
         try:
-            return int(float(limit))
+            value = float(limit)
         except ValueError:
-            pass
+            value = math.nan
+        if math.isinf(value) and value > 0:
+            return None
+        if not value >= 0:
+            raise ParameterError("GRANMIX_MEMORY_LIMIT",
+                                 f"must be a number of bytes >= 0 (inf: no limit), got "
+                                 f"{_short(limit)}")
+        return int(value)
     try:
         with open("/proc/meminfo", encoding="ascii") as fh:
             for line in fh:

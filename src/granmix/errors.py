@@ -14,8 +14,25 @@ all of them into one line on stderr and exit status 2.
 
 from __future__ import annotations
 
+import numbers
+
 __all__ = ["GranmixError", "ParameterError", "SpecError", "StoreError", "OutputError",
            "NoSteadyStateError", "RecordWarning"]
+
+
+def _short(value) -> str:
+    """``value`` as an error message shows it: its repr on one line, cut at 40
+    characters; an integer of over 40 digits by its number of digits (Python
+    refuses to print one of over 4,300)."""
+    if isinstance(value, numbers.Integral) and abs(int(value)) > 10**40:
+        try:
+            digits = str(len(str(abs(int(value)))))
+        except ValueError:
+            digits = "over 4,300"
+        sign = "a negative" if value < 0 else "an"
+        return f"{sign} integer of {digits} digits"
+    text = repr(value).replace("\n", " ")
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 class GranmixError(Exception):

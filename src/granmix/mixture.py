@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from granmix import _correlation
-from granmix.errors import ParameterError
+from granmix.errors import ParameterError, _short
 from granmix._labels import renamed_keywords, warn_renamed
 
 __all__ = ["Mixture", "ParameterError", "restitution_matrix", "sphere_volume",
@@ -104,9 +104,19 @@ def real_number(name: str, value):
     return float(arr)
 
 
-def _short(value) -> str:
-    text = repr(value).replace("\n", " ")
-    return text if len(text) <= 40 else text[:37] + "..."
+#: the largest space dimension a mixture may have: beyond it d is no longer a
+#: float of its own (d/2 + 1 in the Gamma functions), and far before it a
+#: ball's volume and the steady temperatures leave the float range
+MAX_DIM = 10**6
+
+
+def _check_dim(dim) -> None:
+    """``dim``: an integer from 1 to :data:`MAX_DIM` (one ParameterError line)."""
+    if not isinstance(dim, (int, np.integer)) or isinstance(dim, bool) or dim < 1:
+        raise ParameterError("dim", f"must be an integer >= 1, got {_short(dim)}")
+    if dim > MAX_DIM:
+        raise ParameterError("dim", f"at most {MAX_DIM} (the space dimension), got "
+                                    f"{_short(dim)}")
 
 
 def sphere_volume(dim: int) -> float:
@@ -238,7 +248,7 @@ class Mixture:
         A zero number density is allowed (a tracer species) as long as one species
         has a positive one.
     restitution : (..., N, N) symmetric restitution coefficients alpha_ij in [0, 1].
-    dim : space dimension d >= 1.
+    dim : space dimension, 1 <= d <= ``MAX_DIM`` = 10^6.
     correlation : pair correlation at contact chi_ij: ``"boltzmann"`` (all 1,
         the dilute limit), ``"bmcsl"`` (3D), ``"jenkins-mancini"`` (2D), or an
         explicit (..., N, N) symmetric matrix.
@@ -289,8 +299,7 @@ class Mixture:
         diameter = _species_array("diameter", np.ones(n) if diameter is None else diameter, n)
         density = _species_array("number_density",
                                  np.ones(n) if density is None else density, n)
-        if not isinstance(dim, (int, np.integer)) or isinstance(dim, bool) or dim < 1:
-            raise ParameterError("dim", f"must be an integer >= 1, got {_short(dim)}")
+        _check_dim(dim)
         dim = int(dim)
         _check_pair_memory(n, mass, diameter, density)
         alpha = restitution_matrix(restitution, n)
@@ -386,9 +395,7 @@ class Mixture:
         _check_batch_shapes(mass=self.mass.shape[:-1], diameter=self.diameter.shape[:-1],
                             number_density=self.number_density.shape[:-1],
                             alpha=self.restitution.shape[:-2])
-        if not (isinstance(self.dim, (int, np.integer)) and not isinstance(self.dim, bool)
-                and self.dim >= 1):
-            raise ParameterError("dim", f"must be an integer >= 1, got {_short(self.dim)}")
+        _check_dim(self.dim)
         if not _within(self.mass, 0, np.inf, low_open=True):
             raise ParameterError("mass", f"must be > 0 and finite, got {_show(self.mass)}")
         if not _within(self.diameter, 0, np.inf, low_open=True):
@@ -461,7 +468,14 @@ class Mixture:
     @property
     def number_fraction(self) -> np.ndarray:
         """x_i = n_i / sum_j n_j."""
-        return self.number_density / np.sum(self.number_density, axis=-1, keepdims=True)
+        n = self.number_density
+        with np.errstate(over="ignore"):
+            total = np.sum(n, axis=-1, keepdims=True)
+        if not np.all(np.isfinite(total)):
+            # densities near the float maximum sum past it: over the largest one first
+            n = n / np.max(n, axis=-1, keepdims=True)
+            total = np.sum(n, axis=-1, keepdims=True)
+        return n / total
 
     @property
     def pair_diameter(self) -> np.ndarray:

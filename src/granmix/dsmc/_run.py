@@ -26,6 +26,7 @@ from granmix.dsmc import _kernels as K
 from granmix.dsmc._engine import (HIST_BINS, HIST_WIDTH, RECORD_STEPS, Config, Replica,
                                   check_config)
 from granmix.heating import Heating
+from granmix.errors import _short
 from granmix.mixture import Mixture, ParameterError, real_array
 
 __all__ = ["simulate", "DSMCResult", "RunInfo", "Series", "Distribution", "DEFAULT_BURN_IN", "DEFAULT_STEP",
@@ -409,6 +410,10 @@ def in_notebook() -> bool:
 
 def _check_number(name, value, minimum, integer=False, allow_equal=True):
     ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if ok and isinstance(value, (int, np.integer)) and abs(int(value)) > sys.float_info.max:
+        # math.isfinite and every later float() of it would raise OverflowError
+        raise ParameterError(name, f"an integer beyond the floating-point range, got "
+                                   f"{_short(value)}")
     if ok:
         ok = math.isfinite(value) and (value >= minimum if allow_equal else value > minimum)
         if integer:
@@ -416,7 +421,7 @@ def _check_number(name, value, minimum, integer=False, allow_equal=True):
     if not ok:
         kind = "an integer" if integer else "a number"
         rel = ">=" if allow_equal else ">"
-        raise ParameterError(f"{name}: must be {kind} {rel} {minimum}, got {value!r}")
+        raise ParameterError(f"{name}: must be {kind} {rel} {minimum}, got {_short(value)}")
 
 
 # ------------------------------------------------------------- one replica
@@ -807,6 +812,7 @@ class _CheckpointLock:
     def __init__(self, path: Path):
         lock = path.with_name(f".{path.name}.lock")
         try:
+            lock.parent.mkdir(parents=True, exist_ok=True)
             self.fh = open(lock, "a+")
         except OSError as exc:
             raise OutputError("checkpoint", f"cannot write {path}: {exc.strerror}") from None
