@@ -383,6 +383,11 @@ ENGINES = [
     ("initial_temperatures", lambda sim: sim(M, WhiteNoise(), initial_temperatures=[True, 1.0])),
     # temperatures whose series' variances overflow (T2 = 1.7e300 at m2/m1 = 1e300)
     ("noise", lambda sim: sim(Mixture.binary(1e300, restitution=0.9), WhiteNoise())),
+    # a mass ratio at which the theory finds no steady state: the engine starts at
+    # T_i = 1, so v2^2 = 1e150 (DSMC ran, with T1/T2 = 2.06 where the theory gives
+    # 7.8e98 at m2/m1 = 1e-100)
+    ("mass", lambda sim: sim(Mixture.binary(1e-150, restitution=0.9), FreeCooling())),
+    ("mass", lambda sim: sim(Mixture.binary(1e-320, restitution=0.9), FreeCooling())),
     # collision rates that overflow: the DSMC run never ended
     ("diameter", lambda sim: sim(Mixture.create([1.0, 2.0], [1e300, 1.0], restitution=0.9),
                                  WhiteNoise())),

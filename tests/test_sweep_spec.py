@@ -117,6 +117,14 @@ def line_of(text, needle):
      "must lie in [0, 1]"),
     (("diameter_ratio = 1.0", "diameter_ratio = 0"), "diameter_ratio = 0", "diameter_ratio", "> 0"),
     (("{log = [1, 10, 5]}", "{log = [0, 10, 5]}"), "mass_ratio", "mass_ratio", "log axis"),
+    # ranges whose ends or span are beyond the floats (TOML's inf, 1e400): numpy's
+    # linspace and geomspace made NaN values with a RuntimeWarning
+    (("{log = [1, 10, 5]}", "{log = [inf, 10, 5]}"), "mass_ratio", "mass_ratio",
+     "finite start and stop"),
+    (("[0.5, 2.0, 4]", "[0.5, 1e400, 4]"), "number_density_ratio", "number_density_ratio",
+     "finite start and stop"),
+    (("[0.5, 2.0, 4]", "[-1e308, 1e308, 4]"), "number_density_ratio", "number_density_ratio",
+     "a finite distance apart"),
     (("dim = 3", "dim = 2.5"), "dim = 2.5", "dim", "integer"),
     (('name = "white-noise"', 'name = "shaking"'), 'name = "shaking"', "heating",
      "unknown mechanism"),

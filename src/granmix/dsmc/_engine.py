@@ -227,24 +227,32 @@ def check_config(config: Config) -> tuple[int, int, np.ndarray]:
     return mode, bath, counts
 
 
+def theory_temperatures(mixture: Mixture, heating) -> np.ndarray | None:
+    """The theory's steady temperatures of ``mixture`` under ``heating``, where it
+    finds them (all finite and > 0); None otherwise (no heating, no steady state,
+    not computable)."""
+    if heating is None:
+        return None
+    try:
+        from granmix.theory import steady_state
+        res = steady_state(mixture, heating)
+        tt = np.asarray(res.temperatures, dtype=float)
+    except (ValueError, ArithmeticError):
+        return None
+    if bool(np.all(res.success)) and tt.shape == (mixture.n_species,) \
+            and np.all(np.isfinite(tt)) and np.all(tt > 0):
+        return tt
+    return None
+
+
 def start_temperatures(config: ReplicaConfig, mixture: Mixture) -> np.ndarray:
     """A replica's starting temperatures (either engine): ``initial_temperatures``
     (checked by :func:`check_initial_temperatures`), 1 without heating, else the
     theory's steady state of ``mixture`` where it is found (1 otherwise)."""
-    ns = mixture.n_species
     if config.initial_temperatures is not None:
         return np.asarray(config.initial_temperatures, dtype=float)
-    if config.heating is not None:
-        try:
-            from granmix.theory import steady_state
-            res = steady_state(mixture, config.heating)
-            tt = np.asarray(res.temperatures, dtype=float)
-            if bool(np.all(res.success)) and tt.shape == (ns,) and np.all(np.isfinite(tt)) \
-                    and np.all(tt > 0):
-                return tt
-        except (ValueError, ArithmeticError):
-            pass
-    return np.ones(ns)
+    tt = theory_temperatures(mixture, config.heating)
+    return np.ones(mixture.n_species) if tt is None else tt
 
 
 def check_initial_temperatures(value, ns: int) -> None:

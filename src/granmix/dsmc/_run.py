@@ -24,8 +24,8 @@ from granmix._procs import format_bytes as _size
 from granmix.dsmc import _estimators as E
 from granmix.dsmc import _kernels as K
 from granmix.dsmc._engine import (HIST_BINS, HIST_WIDTH, RECORD_STEPS, Config, Replica,
-                                  check_config)
-from granmix.heating import Heating
+                                  check_config, theory_temperatures)
+from granmix.heating import ElasticBath, Heating
 from granmix.errors import _short
 from granmix.mixture import Mixture, ParameterError, real_array
 
@@ -714,17 +714,14 @@ def check_speed_range(mixture, heating, initial_temperatures=None) -> None:
         if t0.shape != mixture.mass.shape or not np.all(np.isfinite(t0) & (t0 > 0)):
             return  # the engine's own check refuses these
     else:
-        from granmix.theory import steady_state
-
-        try:
-            res = steady_state(mixture, heating) if heating is not None else None
-        except (ValueError, ArithmeticError):
-            res = None
-        if res is None or not bool(np.all(res.success)):
-            return  # the engine starts at T_i = 1 (or the bath's) and says what it finds
-        t0 = np.asarray(res.temperatures, dtype=float)
-        param = next((name for name in ("noise", "temperature") if hasattr(heating, name)),
-                     "mass")
+        t0 = theory_temperatures(mixture, heating)
+        if t0 is not None:
+            param = next((name for name in ("noise", "temperature") if hasattr(heating, name)),
+                         "mass")
+        else:  # the engine starts at T_i = 1 (a bath's species at the bath's)
+            t0, param = np.ones(mixture.n_species), "mass"
+            if isinstance(heating, ElasticBath) and 0 <= heating.bath < mixture.n_species:
+                t0[heating.bath] = heating.temperature
     with np.errstate(over="ignore", under="ignore", divide="ignore"):
         speed2 = t0 / mixture.mass
     if not (np.all(t0 >= low) and np.all(t0 <= high)):  # the series' variances overflow

@@ -529,6 +529,10 @@ class _Checker:
                 self.fail(path, key, exc.reason)
             if _base_kind(key) in ("dim", "bath", "tracer", "heating", "chi", "closure"):
                 self.fail(path, key, "takes a list of values, not a range")
+            if not (math.isfinite(start) and math.isfinite(stop)
+                    and math.isfinite(float(stop) - float(start))):
+                self.fail(path, key, f"{scale} = [start, stop, n] needs finite start and stop "
+                                     f"a finite distance apart, got {start}, {stop}")
             if scale == "log":
                 if not (start > 0 and stop > 0):
                     self.fail(path, key, f"a log axis needs start, stop > 0, got {start}, {stop}")
