@@ -308,3 +308,43 @@ def test_a_failed_a3_closure_names_its_own_state():
                        closure="sonine-a3")
     assert not res.success and np.all(np.isnan(res.a2))
     assert "second-Sonine-order state" in str(res.message) and "first" not in str(res.message)
+
+
+# ------------------------------------------------------------ units
+SCALE_MIXTURES = {
+    "binary": Mixture.binary(2.0, restitution=0.9),
+    "ternary": Mixture.create([1.0, 2.0, 3.0], restitution=0.9),
+    "dense-ternary": Mixture.create([1.0, 2.0, 3.0], [1.0, 0.5, 2.0], restitution=0.8,
+                                    packing=0.2, correlation="bmcsl"),
+}
+
+
+@pytest.mark.parametrize("closure", ["sonine", "sonine-full", "sonine-a3"])
+@pytest.mark.parametrize("heating", ["white-noise", "free-cooling", "elastic-bath"])
+@pytest.mark.parametrize("mix", list(SCALE_MIXTURES))
+def test_the_closures_do_not_depend_on_the_temperature_scale(closure, heating, mix):
+    """A symmetry: gamma and the a_k are the same at every temperature scale (the
+    balances are homogeneous in theta).  In the units given the a3 closure's M6 ~
+    theta^(7/2) overflowed at noise 1e200, the N-species first-Sonine solve at 1e+-200,
+    and the binary cooling rates at temperature 1e250 ("out of floating-point range")."""
+    mixture = SCALE_MIXTURES[mix]
+
+    def make(scale):
+        return {"white-noise": WhiteNoise(scale), "free-cooling": FreeCooling(scale),
+                "elastic-bath": ElasticBath(temperature=scale)}[heating]
+
+    ref = steady_state(mixture, make(1.0), closure=closure)
+    assert ref.success
+    for scale in (1e-300, 1e-200, 1e200, 1e250, 1e300):
+        res = steady_state(mixture, make(scale), closure=closure)
+        assert res.success, (scale, res.message)
+        assert res.temperature_ratio == pytest.approx(ref.temperature_ratio, rel=1e-12)
+        np.testing.assert_allclose(res.a2, ref.a2, rtol=1e-9, atol=1e-14)
+        if closure == "sonine-a3":
+            np.testing.assert_allclose(res.a3, ref.a3, rtol=1e-9, atol=1e-14)
+        # the temperatures carry the scale (white noise: T ~ (xi0^2)^(2/3), as the
+        # losses go as T^(3/2) and the input as xi0^2)
+        power = 2.0 / 3.0 if heating == "white-noise" else 1.0
+        np.testing.assert_allclose(np.log(res.temperatures),
+                                   np.log(ref.temperatures) + power * math.log(scale),
+                                   rtol=1e-12)

@@ -164,6 +164,20 @@ def flat_inputs(mixture, heating, gaussian):
     return shape, size, n, mixture.dim, w, b, mass, x, T0, ok0
 
 
+def reduced_units(T0, mass):
+    """theta_i = 2 T_i / m_i of the Gaussian state in units of its largest value per
+    point, that unit (size, 1) and the unit of a rate, sqrt(unit).  The Sonine balances
+    are homogeneous in theta (M_k ~ theta^(k/2 + 1/2), the heatings' inputs alike), so
+    they are solved in these units: their moments then stay within the floats for any
+    temperature scale the floats hold (in the units given, M6 overflowed at noise 1e200,
+    M4 near temperatures 1e250)."""
+    with np.errstate(all="ignore"):
+        theta = 2.0 * T0 / mass
+        unit = np.max(theta, axis=-1, keepdims=True)
+    unit = np.where(np.isfinite(unit) & (unit > 0), unit, 1.0)
+    return theta / unit, unit, np.sqrt(unit)
+
+
 def _pair_arrays(mixture, number_density=None):
     """W_ij = n_j chi_ij sigma_ij^(d-1) (partner density) and b_ij = mu_ji (1 + alpha_ij)."""
     n = (mixture.number_density if number_density is None
@@ -268,8 +282,9 @@ def _solve_binary(mixture, heating, gaussian, form, *, max_iter=50):
     ok0 = np.asarray(gaussian.success).reshape(size)
     h2 = np.zeros((size, 2))
     if forced:
-        h2 = dim * np.broadcast_to(heating.energy_input(mixture, T0.reshape(shape + (2,))),
-                                   shape + (2,)).reshape(size, 2) / mass
+        with np.errstate(over="ignore"):  # an input beyond the floats: no state found
+            h2 = dim * np.broadcast_to(heating.energy_input(mixture, T0.reshape(shape + (2,))),
+                                       shape + (2,)).reshape(size, 2) / mass
     u0 = np.log(np.asarray(gaussian.temperature_ratio, dtype=float).reshape(size))
     # elastic points (every alpha_ij = 1) are left to the caller: the Maxwellian is exact
     # there and the Newton system degenerate (steady._elastic_exact)
@@ -300,9 +315,9 @@ def _solve_binary(mixture, heating, gaussian, form, *, max_iter=50):
             scale = heating.temperature / (x[:, 0] * T[:, 0] + x[:, 1])
         else:
             scale = heating.temperature / T[:, held[0]]
+        # M2 is homogeneous of degree 3/2 in the temperatures (a rate: scale^(1/2))
+        zeta = -2.0 * m2_all / (dim * 2.0 * T / mass) * np.sqrt(scale)[:, None]
         T = T * scale[:, None]
-        # M2 is homogeneous of degree 3/2 in the temperatures
-        zeta = -2.0 * m2_all * scale[:, None] ** 1.5 / (dim * 2.0 * T / mass)
     return _finish(mixture, heating, gaussian, T, a_all, w, b, ok, nit, form, zeta=zeta)
 
 
@@ -318,9 +333,9 @@ def _finish(mixture, heating, gaussian, T, a, w, b, ok, nit, form, zeta=None,
     T0 = np.asarray(gaussian.temperatures, dtype=float).reshape(size, n)
     ok0 = np.asarray(gaussian.success).reshape(size)
     ok = ok & ok0
-    theta = 2.0 * T / mass
     if zeta is None:
         with np.errstate(all="ignore"):
+            theta = 2.0 * T / mass
             m2, _, _ = _moments(theta, a, w, b, dim, form)
             zeta = -2.0 * m2 / (dim * theta)
     messages = np.full(size, "steady state found", dtype=object)
@@ -363,18 +378,19 @@ def solve_sonine(mixture, heating, gaussian, form, *, tol=1e-12, max_iter=60):
     cooling = heating.cooling
     nf = len(free)
 
-    theta_fixed = 2.0 * T0 / mass
+    theta_fixed, unit, rate = reduced_units(T0, mass)
     if heating.depends_on_temperatures:
         def forced(theta_full, idx):
-            T = 0.5 * theta_full * mass[idx]
+            T = 0.5 * theta_full * unit[idx] * mass[idx]
             return np.stack([dim * heating.energy_input(mixture, T[r]) / mass[k]
-                             for r, k in enumerate(idx)])
+                             for r, k in enumerate(idx)]) / unit[idx] / rate[idx]
     elif cooling:
         def forced(theta_full, idx):
             return None
     else:
-        h2_const = (dim * np.broadcast_to(heating.energy_input(mixture, T0.reshape(shape + (n,))),
-                                          shape + (n,)).reshape(size, n) / mass)
+        with np.errstate(over="ignore"):  # an input beyond the floats: no state found
+            h2_const = (dim * np.broadcast_to(heating.energy_input(mixture, T0.reshape(
+                shape + (n,))), shape + (n,)).reshape(size, n) / mass / unit / rate)
 
         def forced(theta_full, idx):
             return h2_const[idx]
@@ -392,8 +408,8 @@ def solve_sonine(mixture, heating, gaussian, form, *, tol=1e-12, max_iter=60):
                              x[idx], form)
         r2 = r[:, :n][:, free]
         if cooling:
-            T = 0.5 * theta * mass[idx]
-            r2[:, -1] = np.log(np.sum(x[idx] * T, axis=-1) / heating.temperature)
+            r2[:, -1] = (np.log(np.sum(x[idx] * 0.5 * theta * mass[idx], axis=-1))
+                         + np.log(unit[idx, 0]) - np.log(heating.temperature))
         return np.concatenate([r2, r[:, n:][:, free]], axis=-1)
 
     y = np.concatenate([np.log(theta_fixed[:, free]), np.zeros((size, nf))], axis=-1)
@@ -401,5 +417,8 @@ def solve_sonine(mixture, heating, gaussian, form, *, tol=1e-12, max_iter=60):
     ok, nit = damped_newton(residual, y, active, nf, tol, max_iter)
 
     theta, a = unpack(y, np.arange(size))
-    T = 0.5 * theta * mass
-    return _finish(mixture, heating, gaussian, T, a, w, b, ok, nit, form)
+    with np.errstate(all="ignore"):
+        m2, _, _ = _moments(theta, a, w, b, dim, form)
+        zeta = -2.0 * m2 / (dim * theta) * rate
+        T = 0.5 * theta * unit * mass
+    return _finish(mixture, heating, gaussian, T, a, w, b, ok, nit, form, zeta=zeta)

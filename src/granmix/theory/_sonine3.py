@@ -34,7 +34,8 @@ import math
 import numpy as np
 
 from granmix.theory import _sonine_moments
-from granmix.theory._sonine import _finish, _pair_arrays, damped_newton, flat_inputs
+from granmix.theory._sonine import (_finish, _pair_arrays, damped_newton, flat_inputs,
+                                    reduced_units)
 
 __all__ = ["collision_moments3", "solve_sonine3", "A3_LIMIT"]
 
@@ -148,20 +149,21 @@ def solve_sonine3(mixture, heating, gaussian, *, tol=1e-12, max_iter=80):
     free = [i for i in range(n) if i not in heating.held_species(n)]
     nf = len(free)
     cooling = heating.cooling
-    theta_fixed = 2.0 * T0 / mass
+    theta_fixed, unit, rate = reduced_units(T0, mass)  # solved in these units
     variable = heating.depends_on_temperatures
     if not cooling and not variable:
-        h2_const = dim * np.broadcast_to(heating.energy_input(mixture, T0.reshape(shape + (n,))),
-                                         shape + (n,)).reshape(size, n) / mass
+        with np.errstate(over="ignore"):  # an input beyond the floats: no state found
+            h2_const = dim * np.broadcast_to(heating.energy_input(mixture, T0.reshape(
+                shape + (n,))), shape + (n,)).reshape(size, n) / mass / unit / rate
 
     def h2_of(theta, idx):
         if cooling:
             return None
         if not variable:
             return h2_const[idx]
-        T = 0.5 * theta * mass[idx]
+        T = 0.5 * theta * unit[idx] * mass[idx]
         return np.stack([dim * heating.energy_input(mixture, T[r]) / mass[k]
-                         for r, k in enumerate(idx)])
+                         for r, k in enumerate(idx)]) / unit[idx] / rate[idx]
 
     def unpack(y, idx):
         theta = theta_fixed[idx].copy()
@@ -177,8 +179,8 @@ def solve_sonine3(mixture, heating, gaussian, *, tol=1e-12, max_iter=80):
         r = sonine3_residuals(theta, a2, a3, w[idx], b[idx], dim, heating, h2_of(theta, idx))
         rows = [r[:, k * n:(k + 1) * n][:, free] for k in range(3)]
         if cooling:
-            rows[0][:, -1] = np.log(np.sum(x[idx] * 0.5 * theta * mass[idx], axis=-1)
-                                    / heating.temperature)
+            rows[0][:, -1] = (np.log(np.sum(x[idx] * 0.5 * theta * mass[idx], axis=-1))
+                              + np.log(unit[idx, 0]) - np.log(heating.temperature))
         return np.concatenate(rows, axis=-1)
 
     y = np.concatenate([np.log(theta_fixed[:, free]), np.zeros((size, 2 * nf))], axis=-1)
@@ -188,8 +190,8 @@ def solve_sonine3(mixture, heating, gaussian, *, tol=1e-12, max_iter=80):
     theta, a2, a3 = unpack(y, np.arange(size))
     with np.errstate(all="ignore"):
         m2 = _moments(theta, a2, a3, w, b, dim)[0]
-    zeta = -2.0 * m2 / (dim * theta)
-    T = 0.5 * theta * mass
+        zeta = -2.0 * m2 / (dim * theta) * rate
+        T = 0.5 * theta * unit * mass
     wild3 = ok & ~(np.max(np.abs(a3), axis=-1) <= A3_LIMIT)
     T, a2, zeta, ok, messages, nit = _finish(mixture, heating, gaussian, T, a2, w, b,
                                              ok & ~wild3, nit, "linear", zeta=zeta,
