@@ -1,6 +1,7 @@
 """First-Sonine kinetic theory: each result checked by an independent route."""
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -348,3 +349,55 @@ def test_the_closures_do_not_depend_on_the_temperature_scale(closure, heating, m
         np.testing.assert_allclose(np.log(res.temperatures),
                                    np.log(ref.temperatures) + power * math.log(scale),
                                    rtol=1e-12)
+
+
+@pytest.mark.parametrize("closure", ["sonine", "sonine-full", "sonine-a3"])
+@pytest.mark.parametrize("heating", ["white-noise", "free-cooling", "tracer"])
+@pytest.mark.parametrize("n", [2, 3])
+@pytest.mark.parametrize("kind", ["mass", "number_density"])
+def test_the_closures_do_not_depend_on_the_mass_or_density_unit(closure, heating, n, kind):
+    """A symmetry: gamma is the same whatever unit of mass or of length^-d.  With
+    masses of 1e200 (or 1e-200) the binary first-Sonine kernel, in the units given,
+    returned gamma = 0.81667 with success where it is 0.81771 (its M4 underflowed)."""
+    heat = {"white-noise": WhiteNoise(), "free-cooling": FreeCooling(),
+            "tracer": Tracer()}[heating]
+    base = {"mass": np.arange(1.0, n + 1), "number_density": np.array([1.0, 2.0, 0.5])[:n]}
+
+    def solve(scale):
+        values = dict(base)
+        values[kind] = base[kind] * scale
+        mix = Mixture.create(values["mass"], np.array([1.0, 0.7, 1.3])[:n],
+                             number_density=values["number_density"], restitution=0.85)
+        return steady_state(mix, heat, closure=closure)
+
+    ref = solve(1.0)
+    assert ref.success
+    for scale in (1e-200, 1e-100, 1e100, 1e200):
+        res = solve(scale)
+        assert res.success, (scale, res.message)
+        assert res.temperature_ratio == pytest.approx(ref.temperature_ratio, rel=1e-11)
+        np.testing.assert_allclose(res.a2, ref.a2, rtol=1e-8, atol=1e-14)
+
+
+@pytest.mark.parametrize("closure", ["gaussian", "sonine", "sonine-full", "sonine-a3"])
+@pytest.mark.parametrize("heating", [WhiteNoise(), FreeCooling(), Tracer()],
+                         ids=["white-noise", "free-cooling", "tracer"])
+@pytest.mark.parametrize("scale", [1e-200, 1e200])
+def test_collision_weights_beyond_the_floats_are_a_named_failure(closure, heating, scale):
+    """Diameters of 1e200 at densities 1 in 3D: n sigma^2 = 1e400.  The Sonine closures
+    raised OverflowError (three species), warned (overflow, 0 * inf for a tracer's zero
+    density) or failed as "no state on the branch"; they now say why, with no warning.
+    The Gaussian holds white noise there (it solves in logarithms); where it fails it
+    gives no temperatures (it gave the tracer's 0.804 and 1 beside "out of range")."""
+    for n in (2, 3):
+        mix = Mixture.create(np.arange(1.0, n + 1), scale * np.array([1.0, 0.7, 1.3])[:n],
+                             number_density=np.ones(n), restitution=0.85)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            res = steady_state(mix, heating, closure=closure)
+        if closure == "gaussian" and (scale < 1 or isinstance(heating, WhiteNoise)):
+            assert res.success  # it solves in logarithms: n sigma^2 sqrt(T) is 1e266
+            continue
+        assert not res.success
+        assert np.all(np.isnan(res.temperatures))
+        assert "out of floating-point range" in str(res.message)

@@ -182,7 +182,9 @@ def _pair_arrays(mixture, number_density=None):
     """W_ij = n_j chi_ij sigma_ij^(d-1) (partner density) and b_ij = mu_ji (1 + alpha_ij)."""
     n = (mixture.number_density if number_density is None
          else np.asarray(number_density, dtype=float))
-    w = mixture.pair_correlation * mixture.pair_diameter ** (mixture.dim - 1) * n[..., None, :]
+    with np.errstate(over="ignore", under="ignore", invalid="ignore"):  # _weights_outside
+        w = (mixture.pair_correlation * mixture.pair_diameter ** (mixture.dim - 1)
+             * n[..., None, :])
     m = mixture.mass
     mu_ji = m[..., None, :] / (m[..., :, None] + m[..., None, :])
     return w, mu_ji * (1.0 + mixture.restitution)
@@ -300,25 +302,60 @@ def _solve_binary(mixture, heating, gaussian, form, *, max_iter=50):
     wc = np.ascontiguousarray(w[:, idx, 1 - idx] * b_d)
     g0, g1 = _heating_factors(heating, dim)
     mode = 0 if forced else (1 if cooling else 2)
+    # solved at T2 = 1 in units of m2 (theta_2 = 2), so that the moments stay within the
+    # floats at any mass scale (at masses of 1e200 M4 underflowed to a wrong gamma)
+    m_unit = mass[:, 1]
+    mass_red = np.ascontiguousarray(mass / m_unit[:, None])
     with np.errstate(all="ignore"):
+        # the forced balance reads the inputs' ratio only
+        h2_top = np.max(h2, axis=-1, keepdims=True)
+        h2_red = np.where(np.isfinite(h2_top) & (h2_top > 0), h2 / h2_top, h2)
         u, a_all, m2_all, ok, nit = solve_points(u0, table, b, wl, wc,
-                                                 np.ascontiguousarray(w * b_d), mass,
-                                                 np.ascontiguousarray(h2), mode, free, g0, g1,
+                                                 np.ascontiguousarray(w * b_d), mass_red,
+                                                 np.ascontiguousarray(h2_red), mode, free, g0, g1,
                                                  form == "linear", max_iter, 1e-12)
         T = np.stack([np.exp(u), np.ones(size)], axis=-1)
+        # M2 is homogeneous of degree 3/2 in theta = 2T/m: the temperatures' scale (in
+        # units of m2's, root: the cooling rates' scale)
         if forced:
             ref = np.where(h2[:, 1] > 0, 1, 0)
             rows = np.arange(size)
-            scale = (h2[rows, ref] / -m2_all[rows, ref]) ** (2.0 / 3.0)
+            root = np.sqrt((h2[rows, ref] / -m2_all[rows, ref]) ** (2.0 / 3.0))
+            scale = root * root * m_unit
         elif cooling:
             x = np.broadcast_to(mixture.number_fraction, shape + (2,)).reshape(size, 2)
             scale = heating.temperature / (x[:, 0] * T[:, 0] + x[:, 1])
+            root = np.sqrt(scale) / np.sqrt(m_unit)
         else:
             scale = heating.temperature / T[:, held[0]]
-        # M2 is homogeneous of degree 3/2 in the temperatures (a rate: scale^(1/2))
-        zeta = -2.0 * m2_all / (dim * 2.0 * T / mass) * np.sqrt(scale)[:, None]
+            root = np.sqrt(scale) / np.sqrt(m_unit)
+        zeta = -2.0 * m2_all / (dim * 2.0 * T / mass_red) * root[:, None]
         T = T * scale[:, None]
     return _finish(mixture, heating, gaussian, T, a_all, w, b, ok, nit, form, zeta=zeta)
+
+
+#: the pair weights W_ij = n_j chi_ij sigma_ij^(d-1) [length^-1] the Sonine closures take:
+#: their moments are W times powers of the (reduced) theta, so that W beyond these
+#: leaves the floats (the Gaussian solve works in logarithms and holds more)
+WEIGHT_RANGE = (1e-250, 1e250)
+
+
+def _weights_outside(mixture, heating):
+    """(size,) points whose pair weights of a partner of nonzero density leave
+    :data:`WEIGHT_RANGE`, and the message that names them."""
+    n = np.asarray(heating.partner_density(mixture), dtype=float)
+    with np.errstate(all="ignore"):
+        log_w = (np.log(mixture.pair_correlation)
+                 + (mixture.dim - 1) * np.log(mixture.pair_diameter) + np.log(n)[..., None, :])
+    low, high = np.log(WEIGHT_RANGE)
+    shape = mixture.batch_shape + (mixture.n_species, mixture.n_species)
+    log_w = np.broadcast_to(log_w, shape).reshape(-1, shape[-2] * shape[-1])
+    real = np.isfinite(log_w)  # a partner of zero density: -inf, no collisions
+    out = np.any(real & ((log_w < low) | (log_w > high)), axis=-1)
+    return out, (f"steady state out of floating-point range: the pairs' collision weights "
+                 f"n_j chi_ij sigma_ij^(d-1) leave {WEIGHT_RANGE[0]:g} to "
+                 f"{WEIGHT_RANGE[1]:g} in the units given; rescale the diameters or the "
+                 "densities")
 
 
 def _finish(mixture, heating, gaussian, T, a, w, b, ok, nit, form, zeta=None,
@@ -351,7 +388,9 @@ def _finish(mixture, heating, gaussian, T, a, w, b, ok, nit, form, zeta=None,
         messages[off] = f"no {state} state on the branch of the Gaussian state"
     else:
         off = np.zeros(size, dtype=bool)
-    ok &= ~wild & ~off
+    weights, why = _weights_outside(mixture, heating)
+    messages[weights & ok0] = why
+    ok &= ~wild & ~off & ~weights
     # no plausible number where no state was found: NaN (the Gaussian's own values where
     # the Gaussian state itself failed)
     T = np.where(ok[:, None], T, np.where(ok0[:, None], np.nan, T0))

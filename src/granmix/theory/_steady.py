@@ -637,6 +637,11 @@ def _result(mixture, heating, method, shape, T, zeta, ok, messages, nfev, nit, r
     # (temperatures that grow without bound, as under white noise without
     # dissipation, stay infinite: that is the answer)
     ratio = np.where(ok, ratio, np.nan)
+    # nor finite temperatures or cooling rates beside a failure ("out of range" found a
+    # ratio, kept none, and gave the temperatures it had)
+    failed = ~np.asarray(ok, dtype=bool)[..., None]
+    T = np.where(failed & np.isfinite(T), np.nan, T)
+    zeta = np.where(failed & np.isfinite(zeta), np.nan, zeta)
     # one rule whatever the batch shape: every field is a numpy array of the batch
     # shape, 0-d for a single point (float(), bool(), str() and formatting work on it)
     ok = np.asarray(ok, dtype=bool)
@@ -793,7 +798,7 @@ def _hybrid_point_unguarded(mixture, heating, xtol):
         good = converged(u) or (settled and bool(np.all(np.isfinite(start))))
     T = full(u)
     # zeta_i = L_i/T_i is homogeneous of degree 1/2: k sqrt(T/c) L'_i(T'')/T''_i
-    zeta = loss(T) / T * math.exp(log_k + 0.5 * (log_t - log_c))
+    zeta = loss(T) / T * np.exp(log_k + 0.5 * (log_t - log_c))  # inf past the floats
     T = np.exp(log_t + np.log(T))
     message = "steady state found" if good else f"no converged steady state: {sol.message}"
     if good and not (np.all(np.isfinite(T)) and np.all(T > 0) and np.all(np.isfinite(zeta))):
