@@ -66,8 +66,10 @@ def test_dsmc_refuses_a_heating_it_does_not_simulate(capsys):
 
 
 def test_dsmc_json_has_the_theory_and_z_scores(capsys):
+    # a burn-in of 5 collisions per particle is short at alpha = 0.9 (the
+    # temperatures relax over about 10): 3 of 12 seeds drift, 1 of 12 at 50
     code, out, err = run(["dsmc", "--mass", "1", "2", "--alpha", "0.9", "--particles", "3000",
-                          "--collisions", "40", "--burn-in", "5", "--seed", "4", "-q",
+                          "--collisions", "40", "--burn-in", "50", "--seed", "4", "-q",
                           "--json", "--no-series"], capsys)
     assert code == 0, err
     d = json.loads(out)

@@ -234,6 +234,17 @@ def test_three_species_white_noise_matches_theory():
     assert np.array_equal(res.run.collision_counts, res.run.collision_counts.T)
 
 
+def test_a_relaxation_at_the_start_of_the_production_is_no_steady_state():
+    """From T = (3, 0.3) with no burn-in the production opens with the relaxation:
+    its mean, gamma = 0.86 +- 0.11, is not the steady 0.739.  Each half judged by its
+    own error bar (inflated by the relaxation) passed this in 20 of 20 seeds."""
+    mix = Mixture.create([1.0, 3.0], [1.0, 1.4], number_density=[1.0, 1.0], restitution=0.8)
+    for seed in (0, 1):
+        res = simulate(mix, WhiteNoise(), particles=2000, collisions=40, seed=seed,
+                       burn_in=0, initial_temperatures=[3.0, 0.3])
+        assert not res.success and res.message.startswith("not stationary"), res.message
+
+
 def test_drift_after_burn_in_is_reported():
     mix = Mixture.binary(2.0, 1.0, 1.0, 0.9, dim=3)
     # a cold start heating up during a short production: at step 0.5 (20

@@ -80,9 +80,24 @@ def test_ratio_error_from_the_blocks():
 def test_stationarity_flags_a_drift_and_passes_white_noise():
     rng = np.random.default_rng(5)
     flat = rng.standard_normal((20000, 2))
-    drift = flat + np.linspace(0, 0.2, 20000)[:, None]
+    # a drift across the whole production inflates the second half's blocked error
+    # too: 0.2 over the run is flagged in 34 of 50 seeds, 0.4 in 50 (white: 0 of 50)
+    drift = flat + np.linspace(0, 0.4, 20000)[:, None]
     assert stationarity([_online(flat)[0]])[0]
     assert not stationarity([_online(drift)[0]])[0]
+
+
+def test_stationarity_flags_a_transient_in_the_first_half():
+    """A burn-in too short: the production starts with a relaxation (1.0 exp(-t/1000)
+    on unit noise over 20000 steps).  Each half judged by its own error, the
+    transient inflated the first half's and hid itself (flagged in 0 of 50 seeds);
+    with the second half's blocked error it is flagged in 49 of 50."""
+    flagged = 0
+    for seed in range(10):
+        x = np.random.default_rng(seed).standard_normal((20000, 2))
+        x += 1.0 * np.exp(-np.arange(20000) / 1000.0)[:, None]
+        flagged += not stationarity([_online(x)[0]])[0]
+    assert flagged >= 9
 
 
 def test_stationarity_accepts_a_temperature_conserved_to_rounding():

@@ -23,7 +23,7 @@ from numba import njit
 __all__ = ["BATCHES", "batch_values", "mean_and_error", "ratio_and_error", "kurtosis_from_q",
            "BLOCKS", "SERIES_POINTS", "add_to_blocks", "add_to_series", "block_summary",
            "pooled_mean_and_error", "pooled_ratio_and_error", "pool_blocks", "ERROR_LEVELS",
-           "MIN_LEVEL_BLOCKS", "block_levels", "blocked_mean_and_error",
+           "MIN_LEVEL_BLOCKS", "block_levels", "blocked_mean_and_error", "blocked_error",
            "blocked_ratio_and_error"]
 
 #: batches per replica for the batch-means error estimate
@@ -192,6 +192,13 @@ def blocked_mean_and_error(per_replica, length, steps, sums):
     errs = [pooled_mean_and_error(b, length * f, steps, sums)[1]
             for f, b in block_levels(per_replica)]
     return mean, np.max(errs, axis=0)
+
+
+def blocked_error(batch_means) -> np.ndarray:
+    """Standard error of the mean of consecutive ``batch_means`` (batches x m): the
+    largest over the block lengths of :func:`block_levels` of :func:`mean_and_error`'s
+    (the blocking of :func:`blocked_mean_and_error`, for one stretch of one replica)."""
+    return np.max([mean_and_error(b)[1] for _, b in block_levels([batch_means])], axis=0)
 
 
 def blocked_ratio_and_error(num_blocks, den_blocks, length, steps, num_sum, den_sum):

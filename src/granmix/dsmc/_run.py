@@ -945,7 +945,8 @@ def stationarity(batches) -> tuple[bool, str]:
 
     ``batches`` holds, per replica, the batch means of the species temperatures
     (batches x N).  The first and second halves of each replica's batches must
-    agree within :data:`STATIONARITY_Z` batch-means standard errors; a run whose
+    agree within :data:`STATIONARITY_Z` standard errors (the second half's, blocked
+    as the results' are, :func:`estimators.blocked_error`); a run whose
     temperatures still drift at the end (burn-in too short, or no steady state)
     is no steady-state value, and so is one too short to have two halves of two
     batches each to compare.
@@ -956,8 +957,18 @@ def stationarity(batches) -> tuple[bool, str]:
             return False, (f"too short to test stationarity: {b.shape[0]} batch mean(s) of "
                            "the production in a replica, at least 4 needed; increase "
                            "collisions")
-        m1, e1 = E.mean_and_error(b[:h])
-        m2, e2 = E.mean_and_error(b[h:2 * h])
+        # The noise of a half's mean: that of the second half (a transient in the
+        # first half does not inflate it), blocked as the results' errors are
+        # (batches short against the temperatures' relaxation are correlated).
+        # Measured, 20 seeds each: white noise, 40 collisions per particle, 2000
+        # particles, in steady state: 5 runs flagged with each half's own unblocked
+        # error, 3 now (at 100 collisions none either way); the same from a start at
+        # T = (3, 0.3) with no burn-in (gamma 0.86 +- 0.11 against 0.739): 0 flagged
+        # before, 20 now.  A drift across the whole production inflates the blocked
+        # error too: a linear one of 0.2 over 20000 unit-variance steps reads z = 4.7
+        # where the unblocked errors gave 7.
+        m1, m2 = b[:h].mean(axis=0), b[h:2 * h].mean(axis=0)
+        e1 = e2 = E.blocked_error(b[h:2 * h])
         diff = np.abs(m1 - m2)
         with np.errstate(invalid="ignore", divide="ignore"):
             z = diff / np.hypot(e1, e2)
