@@ -166,10 +166,12 @@ def test_stationarity_flags_an_elastic_white_noise_run():
 def test_error_bar_of_a_run_short_against_its_correlation_time():
     """300 steps of an AR(1) series with a correlation time of 20 steps (40 steps
     integrated, longer than the 8-step blocks): the full blocks' error is 0.42
-    of the true one; the largest over block lengths L, 2L, 4L recovers 0.7 of
-    it, and stays within +15 % where the blocks are long enough."""
-    for n, phi, low, high in ((300, np.exp(-1 / 20), 0.6, 0.85), (300, 0.0, 0.95, 1.2),
-                              (3000, 0.9, 1.0, 1.25)):
+    of the true one, the largest over block lengths L, 2L, 4L 0.70; with the AR(1)
+    bound (the full blocks' lag-1 correlation) 0.98.  It stays within +17 % where
+    the blocks are long enough (1.10 without correlation, 1.15 blocking alone), and
+    100 steps of the same series (blocks of 4) give 0.74 (blocking alone 0.52)."""
+    for n, phi, low, high in ((300, np.exp(-1 / 20), 0.9, 1.1), (300, 0.0, 0.95, 1.2),
+                              (3000, 0.9, 1.0, 1.25), (100, np.exp(-1 / 20), 0.65, 0.85)):
         rng = np.random.default_rng(5)
         x = _ar1(rng, n, 400, phi)
         new, means = [], []
@@ -182,6 +184,29 @@ def test_error_bar_of_a_run_short_against_its_correlation_time():
         assert low < np.mean(new) / np.std(means) < high, (n, phi)
 
 
+def test_the_ar1_factor_is_that_of_an_ar1_series():
+    """The closed form against the variance of the mean of n AR(1) terms summed over
+    the lags, 1 + 2 sum_k (1 - k/n) r^k (an independent route), at the lag-1
+    correlation r of series made with 0.5 and 0.9, n = 10 and 40 (1 where r is
+    below 2/sqrt(n), within the noise of an estimate from n blocks); and 1 for fewer
+    than 3 blocks, a constant, and a negative correlation."""
+    taken = 0
+    for phi in (0.5, 0.9):
+        for n in (10, 40):
+            b = _ar1(np.random.default_rng(1), n, 1, phi)
+            d = b - b.mean()
+            r = float((d[1:] * d[:-1]).sum() / (d * d).sum())
+            lags = np.arange(1, n)
+            want = 1 + 2 * np.sum((1 - lags / n) * r**lags) if r >= 2 / np.sqrt(n) else 1.0
+            taken += r >= 2 / np.sqrt(n)
+            assert E.ar1_factor([b])[0] ** 2 == pytest.approx(want, rel=1e-12)
+    assert taken >= 2  # the closed form itself is compared, not only the threshold
+    assert E.ar1_factor([np.array([[1.0], [2.0]])])[0] == 1.0
+    assert E.ar1_factor([np.ones((10, 1))])[0] == 1.0
+    alternating = np.array([1.0, -1.0] * 10)[:, None]  # r < 0: clipped to 0
+    assert E.ar1_factor([alternating])[0] == 1.0
+
+
 def test_blocked_errors_merge_each_replica_on_its_own():
     """Two replicas: the merged levels pair blocks within a replica, never across."""
     a = np.arange(6.0)[:, None]
@@ -190,7 +215,10 @@ def test_blocked_errors_merge_each_replica_on_its_own():
     assert [f for f, _ in levels] == [1, 2]  # 4L: 1 + 1 blocks < MIN_LEVEL_BLOCKS
     assert np.array_equal(levels[1][1][:, 0], [0.5, 2.5, 4.5, 10.5, 12.5])
     mean, err = E.blocked_mean_and_error([a, b], 1, 11, a.sum(0) + b.sum(0))
-    assert err[0] == max(E.pooled_mean_and_error(blk, f, 11, 0.0)[1][0] for f, blk in levels)
+    blocking = max(E.pooled_mean_and_error(blk, f, 11, 0.0)[1][0] for f, blk in levels)
+    full = E.pooled_mean_and_error(levels[0][1], 1, 11, 0.0)[1][0]
+    # the ramps' lag-1 correlation (each about the pooled mean, within a replica)
+    assert err[0] == max(blocking, full * E.ar1_factor([a, b])[0])
     ratio, rerr = E.blocked_ratio_and_error([a[:, 0] + 1, b[:, 0]], [a[:, 0] + 2, b[:, 0] + 1],
                                             1, 11, 1.0, 2.0)
     assert ratio == 0.5 and rerr > 0

@@ -23,7 +23,7 @@ from numba import njit
 __all__ = ["BATCHES", "batch_values", "mean_and_error", "ratio_and_error", "kurtosis_from_q",
            "BLOCKS", "SERIES_POINTS", "add_to_blocks", "add_to_series", "block_summary",
            "pooled_mean_and_error", "pooled_ratio_and_error", "pool_blocks", "ERROR_LEVELS",
-           "MIN_LEVEL_BLOCKS", "block_levels", "blocked_mean_and_error", "blocked_error",
+           "MIN_LEVEL_BLOCKS", "block_levels", "blocked_mean_and_error", "blocked_error", "ar1_factor", "AR1_MAX",
            "blocked_ratio_and_error"]
 
 #: batches per replica for the batch-means error estimate
@@ -181,33 +181,71 @@ def block_levels(per_replica, levels: int = ERROR_LEVELS):
     return out
 
 
+#: largest lag-1 autocorrelation of the block means the AR(1) bound takes
+AR1_MAX = 0.99
+
+
+def ar1_factor(per_replica) -> np.ndarray:
+    """sqrt of the factor by which the lag-1 autocorrelation r of the block means
+    (within each replica, about the pooled mean, clipped to [0, AR1_MAX]) inflates
+    the variance of the mean of n AR(1) terms over that of n independent ones:
+    (1 + r)/(1 - r) - 2 r (1 - r^n) / (n (1 - r)^2), n the blocks per replica.
+    1 where r is within two standard errors of 0 (r < 2/sqrt(blocks)): blocks long
+    enough for the blocking, whose own levels then hold the correlation, are left to
+    it, rather than raised by the noise of r (a 16 % high error bar otherwise)."""
+    blocks = [np.asarray(b, dtype=float) for b in per_replica]
+    pooled = np.concatenate(blocks)
+    if pooled.shape[0] < 3:
+        return np.ones(pooled.shape[1:])
+    dev = [b - pooled.mean(axis=0) for b in blocks]
+    c0 = sum((d * d).sum(axis=0) for d in dev)
+    c1 = sum((d[1:] * d[:-1]).sum(axis=0) for d in dev)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = np.clip(np.where(c0 > 0, c1 / c0, 0.0), 0.0, AR1_MAX)
+    r = np.where(r < 2.0 / np.sqrt(pooled.shape[0]), 0.0, r)
+    n = pooled.shape[0] / len(blocks)
+    f = (1 + r) / (1 - r) - 2 * r * (1 - r**n) / (n * (1 - r) ** 2)
+    return np.sqrt(np.maximum(f, 1.0))
+
+
 def blocked_mean_and_error(per_replica, length, steps, sums):
     """:func:`pooled_mean_and_error` with the error the largest over the block
     lengths of :func:`block_levels` (Flyvbjerg and Petersen's blocking: the
     batch-means error grows with the block length until the blocks are longer
     than the correlation time; a short run of a slowly relaxing species, e.g.
-    m2/m1 = 50, has blocks shorter than that).  ``per_replica``: each replica's
-    full-block means."""
+    m2/m1 = 50, has blocks shorter than that) and of the full blocks' error
+    times :func:`ar1_factor` (the blocks' lag-1 correlation taken as that of an
+    AR(1) series: where even 4L is short against the correlation time, blocking
+    alone gives 0.5-0.8 of the true error, this 0.75-1.0).  ``per_replica``:
+    each replica's full-block means."""
     mean = np.asarray(sums, dtype=float) / steps
     errs = [pooled_mean_and_error(b, length * f, steps, sums)[1]
             for f, b in block_levels(per_replica)]
+    errs.append(errs[0] * ar1_factor(per_replica))
     return mean, np.max(errs, axis=0)
 
 
 def blocked_error(batch_means) -> np.ndarray:
     """Standard error of the mean of consecutive ``batch_means`` (batches x m): the
     largest over the block lengths of :func:`block_levels` of :func:`mean_and_error`'s
-    (the blocking of :func:`blocked_mean_and_error`, for one stretch of one replica)."""
+    (the blocking of :func:`blocked_mean_and_error`, for one stretch of one replica,
+    without its AR(1) bound: a drift, which the stationarity check looks for, reads
+    as a lag-1 correlation near 1 and would hide itself in it)."""
     return np.max([mean_and_error(b)[1] for _, b in block_levels([batch_means])], axis=0)
 
 
 def blocked_ratio_and_error(num_blocks, den_blocks, length, steps, num_sum, den_sum):
     """:func:`pooled_ratio_and_error` with the error the largest over the block
-    lengths of :func:`block_levels` (see :func:`blocked_mean_and_error`);
-    ``num_blocks``, ``den_blocks``: each replica's full-block means."""
+    lengths of :func:`block_levels` and of the AR(1) bound of the block ratios
+    (see :func:`blocked_mean_and_error`); ``num_blocks``, ``den_blocks``: each
+    replica's full-block means."""
     ratio = float(num_sum / den_sum)
     errs = [pooled_ratio_and_error(n, d, length * f, steps, num_sum, den_sum)[1]
             for (f, n), (_, d) in zip(block_levels(num_blocks), block_levels(den_blocks))]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratios = [np.asarray(n, dtype=float) / np.asarray(d, dtype=float)
+                  for n, d in zip(num_blocks, den_blocks)]
+    errs.append(errs[0] * float(ar1_factor(ratios)))
     return ratio, float(max(errs))
 
 
