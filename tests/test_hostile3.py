@@ -214,6 +214,23 @@ def test_relax_far_from_the_steady_state_is_bounded():
     assert ok.success and ok.nfev < 2000
 
 
+@pytest.mark.parametrize("closure", ["gaussian", "sonine-full"])
+@pytest.mark.parametrize("heating", [FreeCooling(1e-250), ElasticBath(temperature=1e-250),
+                                     FreeCooling(1e250)], ids=["cold", "cold-bath", "hot"])
+def test_relax_whose_rates_leave_the_floats_says_so(heating, closure):
+    """At temperatures of 1e-250 every rate, ~ nu T ~ T^(3/2), underflowed to 0: the
+    three-species free-cooling "transient" stayed at its start, gamma = 1 with success
+    (0.912 at any other scale), and the elastic bath's at 2 (0.627).  It is now no
+    integration, with the reason; at 1e250 the rates overflow alike."""
+    mix = Mixture.create([1.0, 2.0, 3.0], restitution=0.85)
+    scale = heating.temperature
+    res = relax(mix, heating, [2.0 * scale] * 3, closure=closure)
+    assert not res.success and res.message.startswith("not integrated: the energy rates")
+    assert res.temperatures.shape == (0, 3)
+    ok = relax(mix, type(heating)(temperature=1.0), [2.0, 2.0, 2.0], closure=closure)
+    assert ok.success
+
+
 @pytest.mark.parametrize("kw,param", [({"duration": -1.0}, "duration"),
                                       ({"duration": np.inf}, "duration"),
                                       ({"times": []}, "times"), ({"times": [0.0, np.nan]}, "times"),

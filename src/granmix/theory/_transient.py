@@ -184,6 +184,22 @@ def relax(mixture: Mixture, heating, initial_temperatures, *, times=None, durati
         y0 = np.concatenate([np.log(T0), a0])
     from scipy.integrate import solve_ivp  # here: scipy.integrate imports slowly
 
+    none = np.empty((0, n))
+    # the rates are computed in the units given: the largest collision frequency times
+    # temperature (the energy rates' scale) outside RATE_RANGE underflows to a
+    # standstill (at T = 1e-250 every rate was 0 and the "transient" stayed at its
+    # start, with success) or overflows
+    with np.errstate(all="ignore"):
+        scale = float(np.max(collision_frequency(mixture, T0) * T0))
+    low, high = RATE_RANGE
+    if not low <= scale <= high:
+        return Transient(time=np.empty(0), temperatures=none, temperature_ratio=np.empty(0),
+                         success=False, nfev=0, mixture=mixture, heating=heating, a2=none,
+                         closure=closure,
+                         message=f"not integrated: the energy rates' scale max nu_i T_i at "
+                                 f"the start, {scale:.3g}, leaves {low:g} to {high:g}, where "
+                                 "the rates are computed in the units given; rescale the "
+                                 "temperatures or the units")
     count = [0]
 
     def bounded(t, y):
@@ -197,7 +213,6 @@ def relax(mixture: Mixture, heating, initial_temperatures, *, times=None, durati
         sol = solve_ivp(bounded, (0.0, float(times[-1])), y0, t_eval=times, method=method,
                         rtol=rtol, atol=atol)
     except _TooLong:
-        none = np.empty((0, n))
         return Transient(time=np.empty(0), temperatures=none, temperature_ratio=np.empty(0),
                          success=False, nfev=count[0] - 1, mixture=mixture, heating=heating,
                          a2=none, closure=closure,
@@ -218,6 +233,10 @@ def relax(mixture: Mixture, heating, initial_temperatures, *, times=None, durati
                      success=success, message=message, nfev=int(sol.nfev),
                      mixture=mixture, heating=heating, a2=a2, closure=closure)
 
+
+#: the energy rates' scale nu_i T_i [energy/time] at the start that :func:`relax`
+#: integrates: beyond it the rates, computed in the units given, leave the floats
+RATE_RANGE = (1e-250, 1e250)
 
 #: evaluations of the rates after which :func:`relax` gives up (a failed Transient): an
 #: integration from temperatures 1e300 apart would otherwise step for ever
