@@ -33,7 +33,8 @@ def test_full_run_within_budget(full):
 
 
 def test_full_dsmc_points(full):
-    for path in sorted(full.out.glob("fig*.csv")):
+    # figures 1-6 (figures 7 and 8 are tables of DSMC - theory and of a2, without "kind")
+    for path in sorted(full.out.glob("fig[1-6]_*.csv")):
         rows = read_csv(path)
         points = [r for r in rows if r["kind"] == "dsmc"]
         assert points, path
