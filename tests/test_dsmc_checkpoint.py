@@ -143,3 +143,60 @@ def test_workers_write_one_checkpoint_per_replica(tmp_path):
     b = simulate(MIX, WhiteNoise(), particles=2000, collisions=20, burn_in=2, seed=1,
                  workers=2, checkpoint=ckpt, resume=True)
     assert b.run.resumed and _json(a) == _json(b)
+
+
+def _workers_of(pid):
+    """The pids of the spawned worker processes of process ``pid`` (from /proc)."""
+    found = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as fh:
+                ppid = int(fh.read().rsplit(")", 1)[1].split()[1])
+            with open(f"/proc/{entry}/cmdline", "rb") as fh:
+                cmd = fh.read()
+        except OSError:
+            continue
+        if ppid == pid and b"spawn_main" in cmd:
+            found.append(int(entry))
+    return found
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc")
+def test_a_worker_killed_mid_run_is_one_line_and_exit_1(tmp_path):
+    """A worker killed (as the kernel does for memory) raised BrokenProcessPool with a
+    traceback; it is now one line naming the workers and saying why, exit status 1."""
+    proc = subprocess.Popen([sys.executable, "-m", "granmix", "dsmc", "--mass", "1", "2",
+                             "--alpha", "0.9", "--particles", "20000", "--collisions", "4000",
+                             "--workers", "2", "-q"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=tmp_path)
+    t0 = time.monotonic()
+    workers = []
+    while time.monotonic() - t0 < 120 and proc.poll() is None and len(workers) < 2:
+        workers = _workers_of(proc.pid)
+        time.sleep(0.05)
+    assert workers, "no worker started"
+    time.sleep(0.5)
+    os.kill(workers[0], signal.SIGKILL)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("Error: workers: a worker process stopped"), err
+    assert "Traceback" not in err
+
+
+def test_a_script_without_a_main_guard_is_told_so(tmp_path):
+    """A script of the user's that runs several workers at its top level: the spawned
+    workers import it again and fail; the run says what to do."""
+    script = tmp_path / "run.py"
+    script.write_text("from granmix import Mixture, WhiteNoise\n"
+                      "from granmix.dsmc import simulate\n"
+                      "simulate(Mixture.binary(2.0, restitution=0.9), WhiteNoise(), "
+                      "particles=2000, collisions=10, workers=2)\n")
+    res = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         cwd=tmp_path, timeout=300)
+    assert res.returncode != 0
+    assert res.stderr.strip().splitlines()[-1].startswith("granmix.errors.WorkerError: ")
+    assert 'if __name__ == "__main__":' in res.stderr.strip().splitlines()[-1]

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numbers
 
 __all__ = ["GranmixError", "ParameterError", "SpecError", "StoreError", "OutputError",
-           "NoSteadyStateError", "RecordWarning"]
+           "NoSteadyStateError", "WorkerError", "RecordWarning"]
 
 
 def _short(value) -> str:
@@ -97,6 +97,18 @@ class OutputError(ParameterError):
 
 class NoSteadyStateError(ParameterError):
     """The theory proves there is no steady state to compute or simulate (exit status 1)."""
+
+
+class WorkerError(GranmixError, RuntimeError):
+    """A worker process of a run stopped abruptly (killed, for example for memory, or
+    crashed; or, run from a script, the script's main code is not guarded by
+    ``if __name__ == "__main__":``, which every spawned worker imports) (exit status 1)."""
+
+    def __init__(self, message: str | None = None):
+        super().__init__(message or (
+            "workers: a worker process stopped abruptly (killed, for example for memory, "
+            "or crashed); from a script of your own, put its main code under "
+            "if __name__ == \"__main__\": (the workers are spawned and import it)"))
 
 
 class RecordWarning(UserWarning):

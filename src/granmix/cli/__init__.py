@@ -13,7 +13,7 @@ import sys
 import click
 
 from granmix import __version__
-from granmix.errors import NoSteadyStateError, ParameterError
+from granmix.errors import NoSteadyStateError, ParameterError, WorkerError
 from granmix._labels import RENAMED, RenamedWarning, cli_option, warn_renamed
 from granmix._procs import Terminated, interrupt_on_signals
 
@@ -140,6 +140,10 @@ def main(argv=None):
     except click.ClickException as exc:
         click.echo(f"Error: {exc.format_message()}", err=True)
         sys.exit(exc.exit_code)
+    except WorkerError as exc:
+        # a run that could not finish (a worker killed or crashed): exit status 1
+        click.echo(f"Error: {exc}", err=True)
+        sys.exit(1)
     except NoSteadyStateError as exc:
         # a point with no steady state: the reason, exit status 1 (as a failed result)
         click.echo(f"Error: {exc}", err=True)

@@ -80,6 +80,9 @@ class LocalExecutor:
                 yield task, fn(task, *args)
             return
         from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+        from concurrent.futures.process import BrokenProcessPool
+
+        from granmix.errors import WorkerError
 
         pool = ProcessPoolExecutor(max_workers=self.workers,
                                    mp_context=multiprocessing.get_context("spawn"),
@@ -97,7 +100,11 @@ class LocalExecutor:
                     poll()
                 for fut in finished:
                     task = futures.pop(fut)
-                    yield task, fut.result()
+                    try:
+                        result = fut.result()
+                    except BrokenProcessPool:
+                        raise WorkerError() from None
+                    yield task, result
                 for task in itertools.islice(tasks, len(finished)):
                     futures[pool.submit(fn, task, *args)] = task
             clean = True
