@@ -667,3 +667,16 @@ def test_the_command_line_refuses_an_integer_past_the_float_range():
         assert out.returncode == 2 and "Traceback" not in out.stderr
         lines = out.stderr.strip().splitlines()
         assert len(lines) == 1 and option[2:] in lines[0] and "401 digits" in lines[0]
+
+
+def test_a_failed_steady_state_gives_no_temperatures_but_an_unbounded_one():
+    """No plausible number beside a failure: the unresolved mass ratio 1e-320 gave
+    T2 = inf (written as such by ratio --table), the out-of-range tracer its finite
+    temperatures; where nothing dissipates the temperatures are infinite: the answer."""
+    from granmix.theory import steady_state
+
+    res = steady_state(Mixture.binary(1e-320, restitution=0.9), WhiteNoise())
+    assert not res.success and np.all(np.isnan(res.temperatures))
+    assert np.all(np.isnan(res.cooling_rates))
+    grows = steady_state(Mixture.binary(2.0, restitution=1.0), WhiteNoise())
+    assert not grows.success and np.all(np.isposinf(grows.temperatures))

@@ -637,11 +637,14 @@ def _result(mixture, heating, method, shape, T, zeta, ok, messages, nfev, nit, r
     # (temperatures that grow without bound, as under white noise without
     # dissipation, stay infinite: that is the answer)
     ratio = np.where(ok, ratio, np.nan)
-    # nor finite temperatures or cooling rates beside a failure ("out of range" found a
-    # ratio, kept none, and gave the temperatures it had)
-    failed = ~np.asarray(ok, dtype=bool)[..., None]
-    T = np.where(failed & np.isfinite(T), np.nan, T)
-    zeta = np.where(failed & np.isfinite(zeta), np.nan, zeta)
+    # nor temperatures or cooling rates beside a failure ("out of range" found a ratio,
+    # kept none, and gave the temperatures it had; an unresolved mass ratio gave T2 =
+    # inf), except the infinite temperatures of a heating that nothing dissipates
+    failed = ~np.asarray(ok, dtype=bool)
+    unbounded = np.asarray(messages, dtype=object) == _MESSAGES["nothing dissipates"]
+    T = np.where((failed & ~unbounded)[..., None] | (failed[..., None] & np.isfinite(T)),
+                 np.nan, T)
+    zeta = np.where(failed[..., None], np.nan, zeta)
     # one rule whatever the batch shape: every field is a numpy array of the batch
     # shape, 0-d for a single point (float(), bool(), str() and formatting work on it)
     ok = np.asarray(ok, dtype=bool)
