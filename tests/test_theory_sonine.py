@@ -395,8 +395,11 @@ def test_collision_weights_beyond_the_floats_are_a_named_failure(closure, heatin
         with warnings.catch_warnings():
             warnings.simplefilter("error")
             res = steady_state(mix, heating, closure=closure)
-        if closure == "gaussian" and (scale < 1 or isinstance(heating, WhiteNoise)):
-            assert res.success  # it solves in logarithms: n sigma^2 sqrt(T) is 1e266
+        if closure == "gaussian" and (isinstance(heating, WhiteNoise)
+                                      or (scale < 1 and isinstance(heating, Tracer))):
+            # it solves in logarithms: n sigma^2 sqrt(T) is 1e266 under white noise (the
+            # free-cooling rates at 1e-200, 1e-400, are out of range: they read as 0)
+            assert res.success
             continue
         assert not res.success
         assert np.all(np.isnan(res.temperatures))

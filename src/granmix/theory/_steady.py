@@ -627,6 +627,13 @@ def _result(mixture, heating, method, shape, T, zeta, ok, messages, nfev, nit, r
     with np.errstate(invalid="ignore"):
         finite = (np.all(np.isfinite(T) & (T > 0), axis=-1) & np.isfinite(ratio)
                   & np.all(np.isfinite(zeta), axis=-1))
+        # cooling rates that underflowed (diameters of 1e-200 in 3D: 1e-400 read as 0):
+        # subnormal ones, or a zero one where a mixture with dissipation cools
+        tiny = np.finfo(float).tiny
+        finite &= ~np.any((zeta != 0) & (np.abs(zeta) < tiny), axis=-1)
+        if heating.cooling:
+            dissipates = ~np.all(np.asarray(mixture.restitution) == 1.0, axis=(-1, -2))
+            finite &= ~(dissipates & np.any(zeta == 0, axis=-1))
     lost = np.asarray(ok, dtype=bool) & ~finite
     if np.any(lost):
         ok = np.asarray(ok, dtype=bool) & finite
