@@ -622,6 +622,17 @@ def test_an_empty_path_is_refused_not_taken_as_the_current_folder(capsys, tmp_pa
     assert code == 2 and "give a path, got ''" in one_line(err)
     assert list(tmp_path.iterdir()) == []
 
+@pytest.mark.parametrize("args", [["reproduce", "--out"], ["reproduce", "--cache"],
+                                  ["explore", "--no-browser", "--cache"]])
+@pytest.mark.parametrize("target", ["/dev/null", "fifo"])
+def test_a_folder_option_refuses_a_device_or_fifo(capsys, tmp_path, monkeypatch, args, target):
+    """click refuses only a regular file where a folder is meant: explore --cache
+    /dev/null started its server, and its first DSMC check failed to write."""
+    monkeypatch.chdir(tmp_path)
+    if target == "fifo":
+        os.mkfifo(tmp_path / "fifo")
+    code, _, err = cli(capsys, *args, target)
+    assert code == 2 and "exists and is not a folder" in one_line(err)
 
 
 def test_reproduce_in_python_refuses_an_empty_folder_name(tmp_path, monkeypatch):

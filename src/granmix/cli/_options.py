@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 
 import click
 
@@ -33,6 +34,11 @@ class PathParam(click.Path):
     def convert(self, value, param, ctx):
         if isinstance(value, str) and not value:
             self.fail("give a path, got ''", param, ctx)
+        # click refuses only a regular file where a folder is meant: a device, a FIFO
+        # or a socket (--cache /dev/null) passed and failed at the first write
+        if not self.file_okay and isinstance(value, (str, os.PathLike)) \
+                and os.path.exists(value) and not os.path.isdir(value):
+            self.fail(f"{os.fspath(value)} exists and is not a folder", param, ctx)
         return super().convert(value, param, ctx)
 
 
