@@ -269,3 +269,23 @@ def test_grid_arrays_equal_point_inputs():
     np.testing.assert_allclose(mixture.mass, [1.0, 2.0 * 27.0])
     assert heating.temperature == 2.0 and heating.bath == 1
     np.testing.assert_allclose(mixture.packing, 0.1)
+
+
+def test_a_spec_that_is_no_regular_file_or_too_long_is_refused(tmp_path, monkeypatch):
+    """granmix sweep /dev/zero read zeros until the kernel killed it for memory, and a
+    FIFO blocked for ever; both are one line now, and so is a file past the size
+    limit (read no further than it)."""
+    import os
+
+    from granmix.sweep import _spec
+
+    os.mkfifo(tmp_path / "fifo")
+    for target in ("/dev/zero", tmp_path / "fifo"):
+        with pytest.raises(SpecError, match="not a regular file"):
+            load_spec(target)
+    monkeypatch.setattr(_spec, "MAX_SPEC_BYTES", 1000)
+    (tmp_path / "long.toml").write_text(GOOD + "#" * 1000)
+    with pytest.raises(SpecError, match="larger than"):
+        load_spec(tmp_path / "long.toml")
+    (tmp_path / "ok.toml").write_text(GOOD)
+    assert load_spec(tmp_path / "ok.toml").hash == parse_spec(GOOD).hash

@@ -31,6 +31,7 @@ import os
 import json
 import math
 import re
+import stat
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -266,13 +267,27 @@ def _canonical(data) -> str:
 
 
 # ----------------------------------------------------------------- loading
+#: the largest spec file read (bytes): a list axis of a million values is about 10 MB
+MAX_SPEC_BYTES = 64 * 2**20
+
+
 def load_spec(path, *, validate: bool = True) -> SweepSpec:
     """Read and check the spec file at ``path`` (``validate``: as :func:`parse_spec`)."""
     if not isinstance(path, (str, os.PathLike)):
         raise SpecError("spec", f"give the path of a spec file, got {type(path).__name__}")
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8-sig")
+        # a FIFO would block the open, a device (/dev/zero) be read without end
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            raise SpecError("spec", "not a regular file (a folder, a device or a FIFO); "
+                                    "give the path of a TOML file", where=str(path))
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_SPEC_BYTES + 1)
+        if len(raw) > MAX_SPEC_BYTES:
+            raise SpecError("spec", f"larger than {MAX_SPEC_BYTES // 2**20} MiB: no spec "
+                                    "file is so long (give long axes as ranges)",
+                            where=str(path))
+        text = raw.decode("utf-8-sig")
     except OSError as exc:
         raise SpecError("spec", f"cannot read the file ({exc.strerror or exc})",
                         where=str(path)) from None
