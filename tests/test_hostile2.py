@@ -264,6 +264,25 @@ def test_records_that_json_cannot_hold_are_recomputed(tmp_path, spoil, words):
     assert list(again["dsmc_temperature_ratio"].values) == [0.75, 0.75]
 
 
+def test_a_record_that_is_a_fifo_or_a_device_is_not_read(tmp_path):
+    """A stored record replaced by a FIFO blocked the run at its read, by a link to
+    /dev/zero read zeros until memory ran out: each is now a RecordWarning and no
+    record; writing the point again then refuses the FIFO (one OutputError line)."""
+    import os
+
+    from granmix._records import read_record, write_record
+    from granmix.errors import OutputError, RecordWarning
+
+    fifo, link = tmp_path / "p.json", tmp_path / "q.json"
+    os.mkfifo(fifo)
+    link.symlink_to("/dev/zero")
+    for path in (fifo, link):
+        with pytest.warns(RecordWarning, match="not a regular file"):
+            assert read_record(path) is None
+    with pytest.raises(OutputError, match="nothing reads from this FIFO"):
+        write_record(fifo, {"a": 1})
+
+
 # ------------------------------------- files that are read back: no streams
 @pytest.mark.parametrize("target", ["/dev/full", "/dev/zero", "/dev/null", "fifo"])
 @pytest.mark.parametrize("command", ["dsmc", "md", "sweep"])

@@ -17,6 +17,8 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import os
+import stat
 import warnings
 from pathlib import Path
 
@@ -92,6 +94,10 @@ def _read(path, decode, check):
     file (silently) or it fails (with a RecordWarning naming the file and the reason)."""
     path = Path(path)
     try:
+        # a FIFO would block the read, a device (/dev/zero) be read without end
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            _warn(path, "not a regular file (a folder, a device or a FIFO)")
+            return None
         raw = path.read_bytes()
     except FileNotFoundError:
         return None
