@@ -255,6 +255,15 @@ def start_temperatures(config: ReplicaConfig, mixture: Mixture) -> np.ndarray:
     return np.ones(mixture.n_species) if tt is None else tt
 
 
+def with_bath(t0: np.ndarray, heating) -> np.ndarray:
+    """Starting temperatures ``t0`` with an elastic bath's species at the bath
+    temperature (a copy; ``t0`` itself where there is no bath to set)."""
+    if isinstance(heating, ElasticBath) and 0 <= heating.bath < len(t0):
+        t0 = np.array(t0, dtype=float)
+        t0[heating.bath] = heating.temperature
+    return t0
+
+
 def check_initial_temperatures(value, ns: int) -> None:
     """``initial_temperatures`` of a replica (DSMC or EDMD): None, or ``ns`` finite
     values > 0 (ParameterError otherwise)."""
@@ -328,11 +337,7 @@ class Replica:
     # ---------------------------------------------------------- state
     def initial_temperatures(self) -> np.ndarray:
         cfg = self.config
-        t0 = start_temperatures(cfg, cfg.mixture)
-        if self.mode == K.MODE_BATH:
-            t0 = t0.copy()
-            t0[self.bath] = cfg.heating.temperature
-        return t0
+        return with_bath(start_temperatures(cfg, cfg.mixture), cfg.heating)
 
     def _fresh_state(self):
         cfg = self.config

@@ -24,8 +24,8 @@ from granmix._procs import format_bytes as _size
 from granmix.dsmc import _estimators as E
 from granmix.dsmc import _kernels as K
 from granmix.dsmc._engine import (HIST_BINS, HIST_WIDTH, RECORD_STEPS, Config, Replica,
-                                  check_config, theory_temperatures)
-from granmix.heating import ElasticBath, Heating
+                                  check_config, theory_temperatures, with_bath)
+from granmix.heating import Heating
 from granmix.errors import _short
 from granmix.mixture import Mixture, ParameterError, real_array
 
@@ -719,9 +719,7 @@ def check_speed_range(mixture, heating, initial_temperatures=None) -> None:
             param = next((name for name in ("noise", "temperature") if hasattr(heating, name)),
                          "mass")
         else:  # the engine starts at T_i = 1 (a bath's species at the bath's)
-            t0, param = np.ones(mixture.n_species), "mass"
-            if isinstance(heating, ElasticBath) and 0 <= heating.bath < mixture.n_species:
-                t0[heating.bath] = heating.temperature
+            t0, param = with_bath(np.ones(mixture.n_species), heating), "mass"
     with np.errstate(over="ignore", under="ignore", divide="ignore"):
         speed2 = t0 / mixture.mass
     if not (np.all(t0 >= low) and np.all(t0 <= high)):  # the series' variances overflow

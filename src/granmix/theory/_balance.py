@@ -27,7 +27,7 @@ from granmix._labels import renamed_keywords
 from granmix.errors import ParameterError
 from granmix.mixture import real_array
 
-__all__ = ["balance_constant", "pair_weight", "energy_loss", "loss_coefficients",
+__all__ = ["log_pair_weights", "balance_constant", "pair_weight", "energy_loss", "loss_coefficients",
            "binary_loss", "collisional_loss", "cooling_rates", "collision_frequency"]
 
 
@@ -132,3 +132,23 @@ def collision_frequency(mixture, temperatures) -> np.ndarray:
     g2 = 2.0 * T[..., :, None] / m[..., :, None] + 2.0 * T[..., None, :] / m[..., None, :]
     # pair_weight carries K_d = pi^((d-1)/2)/(d Gamma(d/2)); the frequency needs d K_d
     return mixture.dim * np.sum(pair_weight(mixture) * np.sqrt(g2), axis=-1)
+
+
+def log_pair_weights(mixture, heating, size):
+    """ln of the pair weights w_ij = K_d chi_ij sigma_ij^(d-1) n_j (partner densities),
+    (size, N, N): through logarithms, so that no power of sigma, no Gamma(d/2) and no
+    density overflows (-inf for an absent partner)."""
+    n = mixture.n_species
+    dim = mixture.dim
+    log_kd = 0.5 * (dim - 1) * math.log(math.pi) - math.log(dim) - math.lgamma(dim / 2)
+    shape = mixture.batch_shape + (n, n)
+    with np.errstate(divide="ignore"):
+        log_w = np.log(mixture.pair_diameter)
+        if log_w.shape == shape:  # in place (the same operations, no batch-sized temporaries)
+            log_w *= dim - 1
+            log_w += log_kd + np.log(mixture.pair_correlation)
+            log_w += np.log(heating.partner_density(mixture))[..., None, :]
+        else:
+            log_w = (log_kd + np.log(mixture.pair_correlation) + (dim - 1) * log_w
+                     + np.log(heating.partner_density(mixture))[..., None, :])
+    return np.broadcast_to(log_w, shape).reshape(size, n, n)

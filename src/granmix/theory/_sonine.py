@@ -37,6 +37,7 @@ import numpy as np
 
 from granmix._labels import renamed_keywords
 from granmix.theory import _sonine_moments
+from granmix.theory._balance import log_pair_weights
 
 __all__ = ["collision_moments", "sonine_residuals", "FORMS", "CLOSURE_FORMS", "A2_LIMIT",
            "solve_sonine"]
@@ -176,6 +177,34 @@ def reduced_units(T0, mass):
         unit = np.max(theta, axis=-1, keepdims=True)
     unit = np.where(np.isfinite(unit) & (unit > 0), unit, 1.0)
     return theta / unit, unit, np.sqrt(unit)
+
+
+def reduced_forcing(mixture, heating, T0, mass, unit, rate):
+    """The forcing's d<v^2>_i/dt in the units of :func:`reduced_units`, as a function
+    ``h2(theta, idx)`` of the reduced theta of the flat points ``idx`` (None for a
+    cooling heating): d FT_i / m_i over unit^(3/2), the input of a forcing that
+    depends on the temperatures evaluated at them."""
+    shape, n, dim = mixture.batch_shape, mixture.n_species, mixture.dim
+    if heating.cooling:
+        return lambda theta, idx: None
+    if heating.depends_on_temperatures:
+        def h2(theta, idx):
+            T = 0.5 * theta * unit[idx] * mass[idx]
+            return np.stack([dim * heating.energy_input(mixture, T[r]) / mass[k]
+                             for r, k in enumerate(idx)]) / unit[idx] / rate[idx]
+        return h2
+    with np.errstate(over="ignore"):  # an input beyond the floats: no state found
+        h2_const = (dim * np.broadcast_to(heating.energy_input(mixture, T0.reshape(
+            shape + (n,))), shape + (n,)).reshape(-1, n) / mass / unit / rate)
+    return lambda theta, idx: h2_const[idx]
+
+
+def reduced_temperature_row(x, theta, mass, unit, temperature):
+    """The cooling heatings' normalisation row: ln(sum_i x_i T_i / temperature), with
+    T_i = theta_i m_i unit / 2 from the reduced theta (the logarithm of unit added, so
+    that no temperature is formed)."""
+    return (np.log(np.sum(x * 0.5 * theta * mass, axis=-1)) + np.log(unit[:, 0])
+            - np.log(temperature))
 
 
 def _pair_arrays(mixture, number_density=None):
@@ -334,26 +363,22 @@ def _solve_binary(mixture, heating, gaussian, form, *, max_iter=50):
     return _finish(mixture, heating, gaussian, T, a_all, w, b, ok, nit, form, zeta=zeta)
 
 
-#: the pair weights W_ij = n_j chi_ij sigma_ij^(d-1) [length^-1] the Sonine closures take:
-#: their moments are W times powers of the (reduced) theta, so that W beyond these
-#: leaves the floats (the Gaussian solve works in logarithms and holds more)
+#: the pair weights K_d n_j chi_ij sigma_ij^(d-1) [length^-1] the Sonine closures take:
+#: their moments are these times powers of the (reduced) theta, so that weights beyond
+#: them leave the floats (the Gaussian solve works in logarithms and holds more)
 WEIGHT_RANGE = (1e-250, 1e250)
 
 
 def _weights_outside(mixture, heating):
     """(size,) points whose pair weights of a partner of nonzero density leave
     :data:`WEIGHT_RANGE`, and the message that names them."""
-    n = np.asarray(heating.partner_density(mixture), dtype=float)
-    with np.errstate(all="ignore"):
-        log_w = (np.log(mixture.pair_correlation)
-                 + (mixture.dim - 1) * np.log(mixture.pair_diameter) + np.log(n)[..., None, :])
+    size = int(np.prod(mixture.batch_shape))
+    log_w = log_pair_weights(mixture, heating, size).reshape(size, -1)
     low, high = np.log(WEIGHT_RANGE)
-    shape = mixture.batch_shape + (mixture.n_species, mixture.n_species)
-    log_w = np.broadcast_to(log_w, shape).reshape(-1, shape[-2] * shape[-1])
     real = np.isfinite(log_w)  # a partner of zero density: -inf, no collisions
     out = np.any(real & ((log_w < low) | (log_w > high)), axis=-1)
     return out, (f"steady state out of floating-point range: the pairs' collision weights "
-                 f"n_j chi_ij sigma_ij^(d-1) leave {WEIGHT_RANGE[0]:g} to "
+                 f"K_d n_j chi_ij sigma_ij^(d-1) leave {WEIGHT_RANGE[0]:g} to "
                  f"{WEIGHT_RANGE[1]:g} in the units given; rescale the diameters or the "
                  "densities")
 
@@ -418,21 +443,7 @@ def solve_sonine(mixture, heating, gaussian, form, *, tol=1e-12, max_iter=60):
     nf = len(free)
 
     theta_fixed, unit, rate = reduced_units(T0, mass)
-    if heating.depends_on_temperatures:
-        def forced(theta_full, idx):
-            T = 0.5 * theta_full * unit[idx] * mass[idx]
-            return np.stack([dim * heating.energy_input(mixture, T[r]) / mass[k]
-                             for r, k in enumerate(idx)]) / unit[idx] / rate[idx]
-    elif cooling:
-        def forced(theta_full, idx):
-            return None
-    else:
-        with np.errstate(over="ignore"):  # an input beyond the floats: no state found
-            h2_const = (dim * np.broadcast_to(heating.energy_input(mixture, T0.reshape(
-                shape + (n,))), shape + (n,)).reshape(size, n) / mass / unit / rate)
-
-        def forced(theta_full, idx):
-            return h2_const[idx]
+    forced = reduced_forcing(mixture, heating, T0, mass, unit, rate)
 
     def unpack(y, idx):
         theta = theta_fixed[idx].copy()
@@ -447,8 +458,8 @@ def solve_sonine(mixture, heating, gaussian, form, *, tol=1e-12, max_iter=60):
                              x[idx], form)
         r2 = r[:, :n][:, free]
         if cooling:
-            r2[:, -1] = (np.log(np.sum(x[idx] * 0.5 * theta * mass[idx], axis=-1))
-                         + np.log(unit[idx, 0]) - np.log(heating.temperature))
+            r2[:, -1] = reduced_temperature_row(x[idx], theta, mass[idx], unit[idx],
+                                                heating.temperature)
         return np.concatenate([r2, r[:, n:][:, free]], axis=-1)
 
     y = np.concatenate([np.log(theta_fixed[:, free]), np.zeros((size, nf))], axis=-1)

@@ -35,7 +35,7 @@ import numpy as np
 
 from granmix.theory import _sonine_moments
 from granmix.theory._sonine import (_finish, _pair_arrays, damped_newton, flat_inputs,
-                                    reduced_units)
+                                    reduced_forcing, reduced_temperature_row, reduced_units)
 
 __all__ = ["collision_moments3", "solve_sonine3", "A3_LIMIT"]
 
@@ -150,20 +150,7 @@ def solve_sonine3(mixture, heating, gaussian, *, tol=1e-12, max_iter=80):
     nf = len(free)
     cooling = heating.cooling
     theta_fixed, unit, rate = reduced_units(T0, mass)  # solved in these units
-    variable = heating.depends_on_temperatures
-    if not cooling and not variable:
-        with np.errstate(over="ignore"):  # an input beyond the floats: no state found
-            h2_const = dim * np.broadcast_to(heating.energy_input(mixture, T0.reshape(
-                shape + (n,))), shape + (n,)).reshape(size, n) / mass / unit / rate
-
-    def h2_of(theta, idx):
-        if cooling:
-            return None
-        if not variable:
-            return h2_const[idx]
-        T = 0.5 * theta * unit[idx] * mass[idx]
-        return np.stack([dim * heating.energy_input(mixture, T[r]) / mass[k]
-                         for r, k in enumerate(idx)]) / unit[idx] / rate[idx]
+    h2_of = reduced_forcing(mixture, heating, T0, mass, unit, rate)
 
     def unpack(y, idx):
         theta = theta_fixed[idx].copy()
@@ -179,8 +166,8 @@ def solve_sonine3(mixture, heating, gaussian, *, tol=1e-12, max_iter=80):
         r = sonine3_residuals(theta, a2, a3, w[idx], b[idx], dim, heating, h2_of(theta, idx))
         rows = [r[:, k * n:(k + 1) * n][:, free] for k in range(3)]
         if cooling:
-            rows[0][:, -1] = (np.log(np.sum(x[idx] * 0.5 * theta * mass[idx], axis=-1))
-                              + np.log(unit[idx, 0]) - np.log(heating.temperature))
+            rows[0][:, -1] = reduced_temperature_row(x[idx], theta, mass[idx], unit[idx],
+                                                     heating.temperature)
         return np.concatenate(rows, axis=-1)
 
     y = np.concatenate([np.log(theta_fixed[:, free]), np.zeros((size, 2 * nf))], axis=-1)

@@ -43,7 +43,8 @@ import numpy as np
 
 from granmix.heating import Heating, not_a_heating
 from granmix.mixture import Mixture, ParameterError, real_number
-from granmix.theory._balance import binary_loss, collisional_loss, energy_loss, loss_coefficients
+from granmix.theory._balance import (binary_loss, collisional_loss, energy_loss,
+                                     log_pair_weights, loss_coefficients)
 from granmix.theory._sonine import CLOSURE_FORMS
 
 __all__ = ["SteadyState", "steady_state", "METHODS", "CLOSURES", "energy_input", "check_heating"]
@@ -396,7 +397,7 @@ def _binary_inputs(mixture, heating):
     kind = _binary_equation(heating)
     mass = np.broadcast_to(mixture.mass, shape + (2,)).reshape(size, 2)
     alpha = np.broadcast_to(mixture.restitution, shape + (2, 2)).reshape(size, 2, 2)
-    log_w = _log_weights(mixture, heating, size)
+    log_w = log_pair_weights(mixture, heating, size)
     if kind == "forced":
         power_n, log_p = _scaled_power(heating, mixture, mass, shape, size)
     else:
@@ -585,26 +586,6 @@ def _vectorised_roots(args, kind, solved, active, xtol):
     return u, n_roots, converged, nfev, nit
 
 
-def _log_weights(mixture, heating, size):
-    """ln of the pair weights w_ij = K_d chi_ij sigma_ij^(d-1) n_j (partner densities),
-    (size, N, N): through logarithms, so that no power of sigma, no Gamma(d/2) and no
-    density overflows (-inf for an absent partner)."""
-    n = mixture.n_species
-    dim = mixture.dim
-    log_kd = 0.5 * (dim - 1) * math.log(math.pi) - math.log(dim) - math.lgamma(dim / 2)
-    shape = mixture.batch_shape + (n, n)
-    with np.errstate(divide="ignore"):
-        log_w = np.log(mixture.pair_diameter)
-        if log_w.shape == shape:  # in place (the same operations, no batch-sized temporaries)
-            log_w *= dim - 1
-            log_w += log_kd + np.log(mixture.pair_correlation)
-            log_w += np.log(heating.partner_density(mixture))[..., None, :]
-        else:
-            log_w = (log_kd + np.log(mixture.pair_correlation) + (dim - 1) * log_w
-                     + np.log(heating.partner_density(mixture))[..., None, :])
-    return np.broadcast_to(log_w, shape).reshape(size, n, n)
-
-
 def _scaled_power(heating, mixture, mass, shape, size):
     """FT_i as (FT_i / FT_scale, ln FT_scale), without overflow for a white noise."""
     if heating.input_per_mass is not None:
@@ -638,8 +619,6 @@ def _result(mixture, heating, method, shape, T, zeta, ok, messages, nfev, nit, r
     if np.any(lost):
         ok = np.asarray(ok, dtype=bool) & finite
         messages = np.where(lost, _MESSAGES["out of range"], np.asarray(messages, dtype=object))
-        T = np.where(lost[..., None], np.nan, T)
-        zeta = np.where(lost[..., None], np.nan, zeta)
     # no steady state: no ratio (NaN, with the reason in ``message``), never a number
     # (temperatures that grow without bound, as under white noise without
     # dissipation, stay infinite: that is the answer)
@@ -720,7 +699,7 @@ def _hybrid_point_unguarded(mixture, heating, xtol):
     # where it can: L_i(T) = c k s^(3/2) L'_i(T'') with T = c s T''
     log_c = 0.5 * (math.log(np.max(mixture.mass)) + math.log(np.min(mixture.mass)))
     mass = np.exp(np.log(mixture.mass) - log_c)
-    log_w = _log_weights(mixture, heating, 1)[0]
+    log_w = log_pair_weights(mixture, heating, 1)[0]
     log_k = np.max(log_w)
     span = (f"no steady state computable: with masses from {np.min(mixture.mass):.3g} to "
             f"{np.max(mixture.mass):.3g} the collision rates overflow in floating point")

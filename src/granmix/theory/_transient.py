@@ -143,9 +143,10 @@ def relax(mixture: Mixture, heating, initial_temperatures, *, times=None, durati
         duration = real_number("duration", duration)
         if not (math.isfinite(duration) and duration > 0):
             raise ParameterError("duration", f"must be a finite time > 0, got {duration!r}")
+    with np.errstate(all="ignore"):  # past the floats: refused below (RATE_RANGE)
+        nu = collision_frequency(mixture, T0)
     if times is None:
         if duration is None:
-            nu = collision_frequency(mixture, T0)
             duration = 200.0 / float(np.min(nu[mixture.number_density > 0])
                                      if np.any(mixture.number_density > 0) else np.min(nu))
         times = np.linspace(0.0, duration, 201)
@@ -184,22 +185,24 @@ def relax(mixture: Mixture, heating, initial_temperatures, *, times=None, durati
         y0 = np.concatenate([np.log(T0), a0])
     from scipy.integrate import solve_ivp  # here: scipy.integrate imports slowly
 
-    none = np.empty((0, n))
+    def not_integrated(why, nfev):
+        none = np.empty((0, n))
+        return Transient(time=np.empty(0), temperatures=none, temperature_ratio=np.empty(0),
+                         success=False, nfev=nfev, mixture=mixture, heating=heating, a2=none,
+                         closure=closure, message=f"not integrated: {why}")
+
     # the rates are computed in the units given: the largest collision frequency times
     # temperature (the energy rates' scale) outside RATE_RANGE underflows to a
     # standstill (at T = 1e-250 every rate was 0 and the "transient" stayed at its
     # start, with success) or overflows
     with np.errstate(all="ignore"):
-        scale = float(np.max(collision_frequency(mixture, T0) * T0))
+        scale = float(np.max(nu * T0))
     low, high = RATE_RANGE
     if not low <= scale <= high:
-        return Transient(time=np.empty(0), temperatures=none, temperature_ratio=np.empty(0),
-                         success=False, nfev=0, mixture=mixture, heating=heating, a2=none,
-                         closure=closure,
-                         message=f"not integrated: the energy rates' scale max nu_i T_i at "
-                                 f"the start, {scale:.3g}, leaves {low:g} to {high:g}, where "
-                                 "the rates are computed in the units given; rescale the "
-                                 "temperatures or the units")
+        return not_integrated(f"the energy rates' scale max nu_i T_i at the start, "
+                              f"{scale:.3g}, leaves {low:g} to {high:g}, where the rates "
+                              "are computed in the units given; rescale the temperatures "
+                              "or the units", 0)
     count = [0]
 
     def bounded(t, y):
@@ -213,12 +216,9 @@ def relax(mixture: Mixture, heating, initial_temperatures, *, times=None, durati
         sol = solve_ivp(bounded, (0.0, float(times[-1])), y0, t_eval=times, method=method,
                         rtol=rtol, atol=atol)
     except _TooLong:
-        return Transient(time=np.empty(0), temperatures=none, temperature_ratio=np.empty(0),
-                         success=False, nfev=count[0] - 1, mixture=mixture, heating=heating,
-                         a2=none, closure=closure,
-                         message=f"not integrated: more than {MAX_EVALUATIONS} evaluations "
-                                 "of the rates (initial temperatures too far from the steady "
-                                 "state for double precision, or a duration too long)")
+        return not_integrated(f"more than {MAX_EVALUATIONS} evaluations of the rates "
+                              "(initial temperatures too far from the steady state for "
+                              "double precision, or a duration too long)", count[0] - 1)
     with np.errstate(over="ignore", invalid="ignore"):
         T = np.exp(sol.y[:n].T) if sol.y.size else np.empty((0, n))
         ratio = T[:, 0] / T[:, 1] if n > 1 else np.ones(len(T))
