@@ -680,3 +680,86 @@ def test_a_failed_steady_state_gives_no_temperatures_but_an_unbounded_one():
     assert np.all(np.isnan(res.cooling_rates))
     grows = steady_state(Mixture.binary(2.0, restitution=1.0), WhiteNoise())
     assert not grows.success and np.all(np.isposinf(grows.temperatures))
+
+
+# ---------------------------------------------------- the public rates and runs, round 4
+@pytest.mark.parametrize("density", [[1.0], [1.0, np.nan], [1.0, -1.0], "x", [[1.0, 2.0, 3.0]],
+                                     [1.0, np.inf], 2**2000])
+def test_a_bad_partner_density_is_refused_by_name(density):
+    """``number_density`` of collisional_loss and cooling_rates (the partners'
+    densities) is read like the mixture's own: a wrong number of values, NaN,
+    negative or infinite ones, text and integers past the floats are refused by
+    name (an IndexError or a broadcasting ValueError before)."""
+    for f in (collisional_loss, cooling_rates):
+        refused("number_density", lambda: f(M, [1.0, 1.0], number_density=density))
+    assert np.allclose(collisional_loss(M, [1.0, 1.0], number_density=[1.0, 1.0]),
+                       collisional_loss(M, [1.0, 1.0]))
+
+
+def test_losses_beyond_the_floats_are_infinite_without_a_warning():
+    """At T = 1e308 the energy losses overflow: +-inf or NaN, never a RuntimeWarning
+    (as cooling_rates already did); finite where they are."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        loss = collisional_loss(M, [1.0, 1e308])
+        rate = temperature_rates(M, WhiteNoise(), [1.0, 1e308])
+    assert not np.all(np.isfinite(loss)) and not np.all(np.isfinite(rate))
+    assert np.all(np.isfinite(temperature_rates(M, WhiteNoise(), [1.0, 2.0])))
+
+
+def test_temperature_rates_checks_its_heating_and_mixture():
+    """temperature_rates refuses what relax refuses: a bath species the mixture does
+    not have (an IndexError before), a heating or mixture of another type, a batch."""
+    refused("bath", lambda: temperature_rates(M, ElasticBath(bath=2), [1.0, 1.0]))
+    refused("tracer", lambda: temperature_rates(M, Tracer(tracer=5), [1.0, 1.0]))
+    refused("heating", lambda: temperature_rates(M, "white-noise", [1.0, 1.0]))
+    refused("mixture", lambda: temperature_rates("M", WhiteNoise(), [1.0, 1.0]))
+    batch = Mixture.create([1.0, 2.0], [1.0, 1.0], [[1.0, 1.0], [1.0, 2.0]])
+    refused("mixture", lambda: temperature_rates(batch, WhiteNoise(), [1.0, 1.0]))
+
+
+def test_relax_tolerances_reach_the_solver_as_floats():
+    """An integer tolerance past 2^63 (2^70) reached solve_ivp as a Python int, which
+    it read as an object array (TypeError); it is now a float.  A relative tolerance
+    below solve_ivp's smallest (100 machine epsilons) is refused by name instead of
+    raised by scipy with a UserWarning."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        tr = relax(M, WhiteNoise(), [1.0, 2.0], atol=2**70, duration=1.0)
+    assert tr.success
+    refused("rtol", lambda: relax(M, WhiteNoise(), [1.0, 2.0], rtol=1e-320))
+    refused("rtol", lambda: relax(M, WhiteNoise(), [1.0, 2.0], rtol=1e-15))
+    assert relax(M, WhiteNoise(), [1.0, 2.0], rtol=2.3e-14, duration=1.0).success
+
+
+def test_relax_at_densities_whose_default_duration_is_beyond_the_floats():
+    """Densities of 1e-320: 200 collision times overflow, and the default output
+    times were made by numpy with a RuntimeWarning; the run is 'not integrated'
+    (its rates' scale leaves RATE_RANGE) without one."""
+    tiny = Mixture.create([1.0, 2.0], [1.0, 1.0], [9.55e-321, 9.55e-321], restitution=0.9)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        tr = relax(tiny, WhiteNoise(), [1.0, 2.0])
+    assert not tr.success and tr.message.startswith("not integrated")
+
+
+@pytest.mark.parametrize("engine", ["dsmc", "md"])
+def test_the_engines_refuse_a_batch_and_a_kick_of_another_type(engine):
+    """A mixture with batch axes is refused by name by both engines' first check
+    (the EDMD memory estimate raised a TypeError on it), a kick that is no name by
+    DSMC (a list raised 'unhashable type'), and densities spanning past the floats
+    (1e-320 and 1) by name without an overflow warning (EDMD)."""
+    import importlib
+
+    sim = importlib.import_module(f"granmix.{engine}").simulate
+    batch = Mixture.create([1.0, 2.0], [1.0, 1.0], [[1.0, 1.0]], restitution=0.9)
+    if engine == "md":
+        batch = Mixture.create([1.0, 2.0], [1.0, 1.0], [[0.05, 0.05]], restitution=0.9)
+    refused("mixture", lambda: sim(batch, WhiteNoise(), particles=200, collisions=4))
+    span = Mixture.create([1.0, 2.0], [1.0, 1.0], [1e-320, 1.0], restitution=0.9)
+    # (DSMC splits the particles by number fraction first: no particle of species 1)
+    refused("number_density" if engine == "md" else "particles",
+            lambda: sim(span, FreeCooling(), particles=200, collisions=4))
+    if engine == "dsmc":
+        refused("kick", lambda: sim(M, WhiteNoise(), particles=200, collisions=4,
+                                    kick=["gaussian"]))

@@ -42,6 +42,7 @@ import numpy as np
 
 from granmix.dsmc import _estimators as E
 from granmix.dsmc import _kernels as K
+from granmix.errors import _short
 from granmix.heating import ElasticBath, FreeCooling, WhiteNoise, not_a_heating
 from granmix.mixture import Mixture, ParameterError
 
@@ -220,8 +221,8 @@ def check_config(config: Config) -> tuple[int, int, np.ndarray]:
         raise ParameterError(
             f"particles: {config.particles} particles leave fewer than 2 in some species "
             f"(per species: {counts.tolist()}); use more particles")
-    if config.kick not in KICKS:
-        raise ParameterError(f"kick: unknown white-noise kick {config.kick!r}; "
+    if not isinstance(config.kick, str) or config.kick not in KICKS:
+        raise ParameterError(f"kick: unknown white-noise kick {_short(config.kick)}; "
                              f"choose from {', '.join(KICKS)}")
     check_initial_temperatures(config.initial_temperatures, mix.n_species)
     return mode, bath, counts

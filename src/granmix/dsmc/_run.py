@@ -431,6 +431,9 @@ def check_run_arguments(mixture, particles, collisions, burn_in, seed, workers,
     parameter (ParameterError) for a bad one."""
     if not isinstance(mixture, Mixture):
         raise ParameterError("mixture: expected a granmix Mixture")
+    if mixture.batch_shape != ():  # before any check that reads one point's sizes
+        raise ParameterError("mixture", "a simulation needs a single parameter point (no "
+                                        f"batch axes), got batch shape {mixture.batch_shape}")
     _check_number("particles", particles, 2, integer=True)
     _check_number("collisions", collisions, 0, allow_equal=False)
     if burn_in is not None:
@@ -703,7 +706,9 @@ def check_speed_range(mixture, heating, initial_temperatures=None) -> None:
                   * mixture.number_density[None, :])
     low, high = SPEED2_RANGE
     top, bottom = np.max(weight), np.min(weight[weight > 0], initial=np.inf)
-    if not (np.isfinite(top) and top / bottom <= high and low <= top <= high):
+    with np.errstate(over="ignore"):  # a subnormal bottom: the span is inf, refused
+        span = top / bottom
+    if not (np.isfinite(top) and span <= high and low <= top <= high):
         param = "diameter" if np.ptp(np.log(mixture.diameter)) > 1 else "number_density"
         raise ParameterError(param, f"the pairs' collision rates chi_ij sigma_ij^(d-1) n_j "
                                     f"span {bottom:.3g} to {top:.3g}: the engines compute in "

@@ -27,7 +27,7 @@ from granmix._labels import renamed_keywords
 from granmix.errors import ParameterError
 from granmix.mixture import real_array
 
-__all__ = ["log_pair_weights", "balance_constant", "pair_weight", "energy_loss", "loss_coefficients",
+__all__ = ["log_pair_weights", "balance_constant", "pair_weight", "partner_density", "energy_loss", "loss_coefficients",
            "binary_loss", "collisional_loss", "cooling_rates", "collision_frequency"]
 
 
@@ -98,16 +98,40 @@ def temperature_array(mixture, temperatures) -> np.ndarray:
     return T
 
 
+def partner_density(mixture, number_density) -> np.ndarray:
+    """The collision partners' number densities: the mixture's (None), or
+    ``number_density`` read by :func:`granmix.mixture.real_array`, one finite
+    value >= 0 per species (broadcast with the mixture's), or :class:`ParameterError`."""
+    if number_density is None:
+        return mixture.number_density
+    n = real_array("number_density", number_density)
+    try:
+        np.broadcast_shapes(n.shape, mixture.number_density.shape)
+    except ValueError:
+        raise ParameterError("number_density",
+                             f"give {mixture.n_species} values (one per species), got shape "
+                             f"{n.shape}") from None
+    if n.ndim == 0 or n.shape[-1] != mixture.n_species:
+        raise ParameterError("number_density", f"give {mixture.n_species} values (one per "
+                                               f"species), got shape {n.shape}")
+    if not np.all(np.isfinite(n)) or np.any(n < 0):
+        raise ParameterError("number_density", "must be finite and >= 0")
+    return n
+
+
 @renamed_keywords(density="number_density")
 def collisional_loss(mixture, temperatures, *, number_density=None) -> np.ndarray:
     """L_i(T): minus the collisional rate of change of T_i, shape (..., N) [energy/time].
 
     ``number_density`` overrides the number densities of the collision partners
-    (used for the tracer limit, where the tracer's own density is zero).
+    (used for the tracer limit, where the tracer's own density is zero).  Beyond
+    the floating-point range (temperatures near 1e308) the losses are +-inf or
+    NaN, without a warning.
     """
     T = temperature_array(mixture, temperatures)
-    return energy_loss(mixture.mass, T, pair_weight(mixture, number_density),
-                       mixture.restitution)
+    weight = pair_weight(mixture, partner_density(mixture, number_density))
+    with np.errstate(over="ignore", invalid="ignore"):
+        return energy_loss(mixture.mass, T, weight, mixture.restitution)
 
 
 @renamed_keywords(density="number_density")

@@ -29,6 +29,8 @@ __all__ = ["Transient", "relax", "relax_to_steady", "temperature_rates", "sonine
 
 #: the methods of :func:`scipy.integrate.solve_ivp`
 _ODE_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
+#: the smallest relative tolerance solve_ivp honours (100 machine epsilons)
+MIN_RTOL = 100 * np.finfo(float).eps
 
 
 @dataclass(frozen=True)
@@ -86,10 +88,19 @@ def sonine_rates(mixture: Mixture, heating, temperatures, a2, form: str = "linea
 
 
 def temperature_rates(mixture: Mixture, heating, temperatures) -> np.ndarray:
-    """dT_i/dt = FT_i - L_i at ``temperatures`` (single point) [energy/time]."""
+    """dT_i/dt = FT_i - L_i at ``temperatures`` (single point) [energy/time];
+    beyond the floating-point range +-inf or NaN, without a warning."""
+    if not isinstance(mixture, Mixture):
+        raise ParameterError("mixture", f"give a granmix.Mixture, got {type(mixture).__name__}")
+    if mixture.batch_shape != ():
+        raise ParameterError("mixture", "temperature_rates takes a single parameter point")
+    if not isinstance(heating, Heating):
+        raise not_a_heating(heating)
+    heating.check(mixture)
     T = temperature_array(mixture, temperatures)
     loss = collisional_loss(mixture, T, number_density=heating.partner_density(mixture))
-    rate = heating.energy_input(mixture, T, loss=loss) - loss
+    with np.errstate(over="ignore", invalid="ignore"):
+        rate = heating.energy_input(mixture, T, loss=loss) - loss
     rate[heating.held_species(mixture.n_species)] = 0.0
     return rate
 
@@ -131,10 +142,16 @@ def relax(mixture: Mixture, heating, initial_temperatures, *, times=None, durati
     held = heating.held_species(n)
     if held:
         T0[held] = heating.temperature
+    tolerances = []
     for name, value in (("rtol", rtol), ("atol", atol)):
-        value = real_number(name, value)
+        value = float(real_number(name, value))  # solve_ivp reads an int past 2^63 as an object
         if not (math.isfinite(value) and value > 0):
             raise ParameterError(name, f"must be a finite number > 0, got {value!r}")
+        if name == "rtol" and value < MIN_RTOL:  # solve_ivp would raise it, with a warning
+            raise ParameterError("rtol", f"at least {MIN_RTOL:.3g} (100 machine epsilons, "
+                                         f"solve_ivp's smallest), got {value!r}")
+        tolerances.append(value)
+    rtol, atol = tolerances
     if not isinstance(method, type) and (not isinstance(method, str)
                                          or method not in _ODE_METHODS):
         raise ParameterError("method", f"{method!r} is not a solve_ivp method; choose one "
@@ -145,6 +162,15 @@ def relax(mixture: Mixture, heating, initial_temperatures, *, times=None, durati
             raise ParameterError("duration", f"must be a finite time > 0, got {duration!r}")
     with np.errstate(all="ignore"):  # past the floats: refused below (RATE_RANGE)
         nu = collision_frequency(mixture, T0)
+        # the rates are computed in the units given: the largest collision frequency
+        # times temperature (the energy rates' scale) outside RATE_RANGE underflows to
+        # a standstill (at T = 1e-250 every rate was 0 and the "transient" stayed at
+        # its start, with success) or overflows
+        scale = float(np.max(nu * T0))
+    low, high = RATE_RANGE
+    in_range = low <= scale <= high
+    if times is None and duration is None and not in_range:
+        times = np.zeros(1)  # no default duration (200 / nu is beyond the floats); not run
     if times is None:
         if duration is None:
             duration = 200.0 / float(np.min(nu[mixture.number_density > 0])
@@ -191,14 +217,7 @@ def relax(mixture: Mixture, heating, initial_temperatures, *, times=None, durati
                          success=False, nfev=nfev, mixture=mixture, heating=heating, a2=none,
                          closure=closure, message=f"not integrated: {why}")
 
-    # the rates are computed in the units given: the largest collision frequency times
-    # temperature (the energy rates' scale) outside RATE_RANGE underflows to a
-    # standstill (at T = 1e-250 every rate was 0 and the "transient" stayed at its
-    # start, with success) or overflows
-    with np.errstate(all="ignore"):
-        scale = float(np.max(nu * T0))
-    low, high = RATE_RANGE
-    if not low <= scale <= high:
+    if not in_range:
         return not_integrated(f"the energy rates' scale max nu_i T_i at the start, "
                               f"{scale:.3g}, leaves {low:g} to {high:g}, where the rates "
                               "are computed in the units given; rescale the temperatures "
