@@ -763,3 +763,17 @@ def test_the_engines_refuse_a_batch_and_a_kick_of_another_type(engine):
     if engine == "dsmc":
         refused("kick", lambda: sim(M, WhiteNoise(), particles=200, collisions=4,
                                     kick=["gaussian"]))
+
+
+def test_compare_with_theory_refuses_what_is_no_result():
+    """compare_with_theory of something that is no engine result (a number, a dict)
+    raised AttributeError; a result of another number of species compared its
+    temperatures by broadcasting.  Both are refused by name."""
+    from granmix.dsmc import compare_with_theory, simulate
+
+    refused("result", lambda: compare_with_theory(M, WhiteNoise(), 0.5))
+    refused("result", lambda: compare_with_theory(M, WhiteNoise(), {"temperature_ratio": 1}))
+    res = simulate(M, WhiteNoise(), particles=400, collisions=20, burn_in=5)
+    three = Mixture.create([1.0, 2.0, 3.0], [1.0, 1.0, 1.0], [1.0, 1.0, 1.0], restitution=0.9)
+    refused("result", lambda: compare_with_theory(three, WhiteNoise(), res))
+    assert np.isfinite(compare_with_theory(M, WhiteNoise(), res).z_ratio)

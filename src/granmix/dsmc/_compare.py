@@ -58,9 +58,18 @@ def compare_with_theory(mixture, heating, result) -> TheoryComparison:
     approximation itself is off by up to a few 1e-2 at strong inelasticity
     (docs/dsmc.md), which long runs resolve as large z.
     """
+    from granmix.dsmc._run import DSMCResult
+    from granmix.errors import ParameterError
+    from granmix.md._run import MDResult
     from granmix.theory import steady_state
 
+    if not isinstance(result, (DSMCResult, MDResult)):
+        raise ParameterError("result", "give the result of granmix.dsmc.simulate (or "
+                                       f"granmix.md.simulate), got {type(result).__name__}")
     theory = steady_state(mixture, heating)
+    if np.shape(result.temperatures) != (mixture.n_species,):
+        raise ParameterError("result", f"has {np.size(result.temperatures)} species, the "
+                                       f"mixture {mixture.n_species}")
     ok = bool(theory.success)
     temps = np.asarray(theory.temperatures, dtype=float)
     ratio = float(theory.temperature_ratio) if mixture.n_species >= 2 else float("nan")
