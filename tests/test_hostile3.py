@@ -777,3 +777,21 @@ def test_compare_with_theory_refuses_what_is_no_result():
     three = Mixture.create([1.0, 2.0, 3.0], [1.0, 1.0, 1.0], [1.0, 1.0, 1.0], restitution=0.9)
     refused("result", lambda: compare_with_theory(three, WhiteNoise(), res))
     assert np.isfinite(compare_with_theory(M, WhiteNoise(), res).z_ratio)
+
+
+@pytest.mark.parametrize("kw,param", [({"scheduler": 5}, "scheduler"),
+                                      ({"scheduler_file": 5}, "scheduler-file"),
+                                      ({"client": 5}, "client"), ({"log": 5}, "log"),
+                                      ({"scheduler": "tcp://h:1", "scheduler_file": "f"},
+                                       "scheduler")])
+def test_run_sweep_checks_its_cluster_options_before_it_starts(tmp_path, kw, param):
+    """run_sweep's cluster options and log were used only where DSMC points ran: a
+    theory sweep accepted scheduler=5 or client=5 silently, and log=5 raised
+    "'int' object is not callable" after the theory was solved.  They are checked
+    by name first (two cluster options at once too), and nothing is written."""
+    from granmix.sweep import parse_spec, run_sweep
+
+    spec = parse_spec('[mixture]\ndim = 3\n[heating]\nname = "white-noise"\n[axes]\n'
+                      'mass_ratio = [1, 2]\nalpha = [0.9]\n[compute]\ntheory = true\n')
+    refused(param, lambda: run_sweep(spec, tmp_path / "r.nc", **kw))
+    assert list(tmp_path.iterdir()) == []

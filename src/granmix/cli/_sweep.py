@@ -53,8 +53,6 @@ def sweep(spec, out, csv, workers, scheduler, scheduler_file, connect_timeout, f
     from granmix.sweep import load_spec, run_sweep
     from granmix.sweep import DEFAULT_ENGINE
 
-    if scheduler is not None and scheduler_file is not None:
-        raise ParameterError("scheduler", "give --scheduler or --scheduler-file, not both")
     if workers is not None and (scheduler is not None or scheduler_file is not None):
         raise ParameterError("workers", "--workers is for local runs; the cluster's workers "
                                         "run the points with --scheduler")

@@ -8,8 +8,8 @@ this process or local processes; :class:`DaskExecutor`: a Dask cluster),
 storing each as it finishes.  See docs/architecture.md.
 """
 
-from granmix.runs._executors import (DaskExecutor, LocalExecutor, default_workers,
-                                    make_executor)
+from granmix.runs._executors import (DaskExecutor, LocalExecutor, check_executor_options,
+                                     default_workers, make_executor)
 from granmix.runs._runner import key_name, run_tasks
 from granmix.runs._store import Store
 from granmix.runs._task import (DEFAULT_ENGINE, RECORD_FIELDS, RunSize, Task, engine_fingerprint,
@@ -19,4 +19,5 @@ from granmix.runs._task import (DEFAULT_ENGINE, RECORD_FIELDS, RunSize, Task, en
 __all__ = ["Task", "RunSize", "task_seed", "task_key", "engine_fingerprint", "run_task",
            "record_from_result", "no_steady_state_record", "record_check", "RECORD_FIELDS",
            "DEFAULT_ENGINE", "resolve_engine", "Store", "run_tasks", "key_name",
-           "LocalExecutor", "DaskExecutor", "make_executor", "default_workers"]
+           "LocalExecutor", "DaskExecutor", "make_executor", "check_executor_options",
+           "default_workers"]

@@ -259,9 +259,34 @@ def _granmix_version():
     return __version__
 
 
+def check_executor_options(scheduler=None, scheduler_file=None, client=None) -> None:
+    """The cluster options' types, and at most one of them (ParameterError naming it):
+    checked before a run starts, also where it turns out to need no cluster."""
+    import os
+
+    from granmix.errors import ParameterError, _short
+
+    if scheduler is not None and not isinstance(scheduler, str):
+        raise ParameterError("scheduler", f"give an address tcp://HOST:PORT, got "
+                                          f"{_short(scheduler)}")
+    if scheduler_file is not None and not isinstance(scheduler_file, (str, os.PathLike)):
+        raise ParameterError("scheduler-file", f"give the path of a Dask scheduler file, got "
+                                               f"{_short(scheduler_file)}")
+    if client is not None and not callable(getattr(client, "submit", None)):
+        raise ParameterError("client", f"give a dask.distributed Client, got "
+                                       f"{type(client).__name__}")
+    given = [name for name, value in (("scheduler", scheduler),
+                                      ("scheduler-file", scheduler_file),
+                                      ("client", client)) if value is not None]
+    if len(given) > 1:
+        raise ParameterError(given[0], f"give one of scheduler, scheduler-file and client, "
+                                       f"not {' and '.join(given)}")
+
+
 def make_executor(workers: int | None = None, scheduler: str | None = None,
                   scheduler_file: str | None = None, client=None, timeout: float = 30.0):
     """The executor asked for: a given Client, a scheduler address or file, or local."""
+    check_executor_options(scheduler, scheduler_file, client)
     if client is not None:
         return DaskExecutor(client, owns=False)
     if scheduler is not None or scheduler_file is not None:

@@ -18,7 +18,8 @@ import sys
 import time
 from pathlib import Path
 
-from granmix.runs import DEFAULT_ENGINE, Task, make_executor, record_check, run_task, run_tasks
+from granmix.runs import (DEFAULT_ENGINE, Task, check_executor_options, make_executor,
+                          record_check, run_task, run_tasks)
 from granmix.sweep import _grid as grid_module
 from granmix.sweep._grid import Grid, check_grid_memory, theory_shape_check
 from granmix.sweep._spec import SweepSpec, load_spec
@@ -102,7 +103,11 @@ def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = 
 
     if not isinstance(spec, SweepSpec):
         spec = load_spec(spec)
+    if log is not None and not callable(log):
+        raise ParameterError("log", f"give a function of one line of text, got "
+                                    f"{type(log).__name__}")
     say = log or (lambda line: None)
+    check_executor_options(scheduler, scheduler_file, client)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                 or workers < 1):
         raise ParameterError("workers", f"must be an integer >= 1, got {workers!r}")
