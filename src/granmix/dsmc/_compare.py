@@ -60,10 +60,9 @@ def compare_with_theory(mixture, heating, result) -> TheoryComparison:
     """
     from granmix.dsmc._run import DSMCResult
     from granmix.errors import ParameterError
-    from granmix.md._run import MDResult
     from granmix.theory import steady_state
 
-    if not isinstance(result, (DSMCResult, MDResult)):
+    if not isinstance(result, DSMCResult):  # granmix.md's MDResult is one
         raise ParameterError("result", "give the result of granmix.dsmc.simulate (or "
                                        f"granmix.md.simulate), got {type(result).__name__}")
     theory = steady_state(mixture, heating)
