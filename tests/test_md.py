@@ -386,6 +386,49 @@ def test_prefetching_changes_nothing(monkeypatch, phi, heating, alpha):
     assert int(rep.tally[K.T_COLL]) == round(rep.n_steps * 0.5 * 500 / 2)
 
 
+def _one_buffer(rep, names) -> bool:
+    """Whether the arrays ``names`` of a replica are all views of one buffer."""
+    roots = set()
+    for k in names:
+        a = getattr(rep, k)
+        while isinstance(a.base, np.ndarray):
+            a = a.base
+        roots.add(id(a) if a is not getattr(rep, k) else None)
+    return len(roots) == 1 and None not in roots
+
+
+@pytest.mark.parametrize("phi,heating", [(0.3, None), (0.4, WhiteNoise())])
+def test_one_block_layout_changes_nothing(monkeypatch, phi, heating):
+    """A large state's hot arrays live in one block that starts at a huge-page
+    boundary (HUGE_PARTICLES, ``one_block``), also after a checkpoint is loaded:
+    a small run forced into that layout (cell scans, and neighbour lists) has
+    every hot array inside one buffer, at a 64-byte boundary, the block's first
+    at a 2 MiB boundary, and ends in the same state bit for bit as the ordinary
+    layout, straight through and resumed from a checkpoint of its first half."""
+    from granmix.md import _engine as E
+
+    mix = Mixture.create([1.0, 0.5], [1.0, 0.7], [1.0, 1.0], 0.9, dim=3, packing=phi)
+    states = []
+    for on in (False, True):
+        monkeypatch.setattr(E, "HUGE_PARTICLES", 0 if on else 10**9)
+        rep = _replica(mix, heating, particles=400, collisions=3.0, step=0.5)
+        assert _one_buffer(rep, E.HOT) == on
+        addr = [getattr(rep, k).ctypes.data for k in E.HOT if getattr(rep, k).size]
+        if on:  # (the empty arrays of the scheme not used have no place)
+            assert addr[0] % E.HUGE_PAGE == 0 and all(a % 64 == 0 for a in addr)
+            assert np.all(np.diff(addr) >= 0)  # one after another, no overlap
+        rep.advance(rep.n_steps // 2)
+        blob = rep.to_bytes()
+        rep.advance(rep.n_steps)
+        states.append([np.asarray(getattr(rep, k)).tobytes() for k in rep.STATE])
+        again = _replica(mix, heating, particles=400, collisions=3.0, step=0.5)
+        again.load_bytes(blob)
+        assert _one_buffer(again, E.HOT) == on
+        again.advance(again.n_steps)
+        assert [np.asarray(getattr(again, k)).tobytes() for k in rep.STATE] == states[-1]
+    assert states[0] == states[1]
+
+
 @pytest.mark.parametrize("dim,phi,heating", [(3, 0.1, WhiteNoise()), (2, 0.3, None)])
 def test_cell_occupancy_bits_follow_the_cell_lists(dim, phi, heating):
     """The cell scans skip empty cells by a bitset (``Replica.occ``, one bit per

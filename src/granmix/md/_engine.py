@@ -68,6 +68,18 @@ FETCH_PARTICLES = 50_000
 #: particle in each of the 3^d cells around the event's particle (paired A/B
 #: at 108,000 particles: 1.11 and 1.18 at packing 0.3, 0.97 and 0.98 at 0.1)
 FETCH_ROWS_PACKING = 0.2
+#: from this number of particles on, the arrays the event loop reads are laid out
+#: in one block of memory on huge pages (``one_block``): fewer misses of the
+#: address translation cache (docs/md.md, Speed: paired 0.99-1.18 at 108,000
+#: particles, 1.03-1.04 at 1e6, 0.97-0.99 at 10,976, where they fit anyway)
+HUGE_PARTICLES = 50_000
+#: the arrays laid out so (state and derived; the records and blocks stay apart)
+HOT = ("pv", "ctr", "nbr", "nn", "species", "cnt", "ev_p", "ev_cnt", "cand_t", "cand_p",
+       "cand_cnt", "kick_t", "tlast", "cell", "cc", "head", "occ", "nxt", "prv", "tk", "tw")
+#: huge-page size and the smallest block numpy asks the kernel to back by them
+#: (numpy's rule on Linux: an allocation of 4 MiB or more is madvised MADV_HUGEPAGE)
+HUGE_PAGE = 1 << 21
+HUGE_BLOCK = 1 << 22
 #: margin of the neighbour criterion, in largest diameters (rounding)
 SHELL_EPS = 1e-9
 #: collisions per particle between two spatial sorts (particles renumbered in
@@ -274,6 +286,25 @@ def push_apart(rad, box: float, dim: int, rng, evaluations: int | None = None,
                             "gtol": 0.0, "maxcor": PUSH_HISTORY})
     y = wrapped(res.x)
     return y if energy(y.ravel())[0] == 0.0 else None
+
+
+def one_block(specs: list) -> list:
+    """Empty arrays of the ``(shape, dtype)`` pairs ``specs``, one after another,
+    each at a 64-byte boundary, in one block of memory that starts at a huge-page
+    boundary and is at least HUGE_BLOCK long, so that numpy asks Linux for
+    transparent huge pages for it (where the system grants them; elsewhere an
+    ordinary block).  One address translation then covers 2 MiB of the state
+    instead of 4 kiB.  The block's pages are taken as the arrays are written."""
+    specs = [(tuple(shape), np.dtype(dtype)) for shape, dtype in specs]
+    sizes = [math.prod(shape) * dt.itemsize for shape, dt in specs]
+    total = sum((size + 63) // 64 * 64 for size in sizes)
+    buf = np.empty(max(total + HUGE_PAGE, HUGE_BLOCK), dtype=np.uint8)
+    off = (-buf.ctypes.data) % HUGE_PAGE
+    out = []
+    for (shape, dt), size in zip(specs, sizes):
+        out.append(buf[off:off + size].view(dt).reshape(shape))
+        off += (size + 63) // 64 * 64
+    return out
 
 
 def list_capacity(diameter) -> int:
@@ -632,6 +663,15 @@ class Replica:
         self.counts_burn = np.zeros((ns, ns), dtype=np.int64)
         self.progress = np.zeros(1, dtype=np.int64)  # steps done
         self.wall = np.zeros(2)  # wall and CPU seconds spent (not part of the physics)
+        self._lay_out()
+
+    def _lay_out(self):
+        """A large state's hot arrays into one block on huge pages (``one_block``)."""
+        if self.pv.shape[0] >= HUGE_PARTICLES:
+            views = one_block([(getattr(self, k).shape, getattr(self, k).dtype) for k in HOT])
+            for name, view in zip(HOT, views):  # one at a time: about one state in memory
+                view[...] = getattr(self, name)
+                setattr(self, name, view)
 
     def _check_lists(self):
         if self.tally[K.T_OVERFLOW] > 0:
@@ -750,6 +790,7 @@ class Replica:
         _DSMCReplica.load_bytes(self, data, where)
         if not self.lists:
             K.fill_occupancy(self.head, self.occ)
+        self._lay_out()
 
     @property
     def alpha(self) -> np.ndarray:
