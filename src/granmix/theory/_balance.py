@@ -27,8 +27,8 @@ from granmix._labels import renamed_keywords
 from granmix.errors import ParameterError
 from granmix.mixture import real_array
 
-__all__ = ["log_pair_weights", "balance_constant", "pair_weight", "partner_density", "energy_loss", "loss_coefficients",
-           "binary_loss", "collisional_loss", "cooling_rates", "collision_frequency"]
+__all__ = ["log_pair_weights", "balance_constant", "pair_weight", "partner_density",
+           "energy_loss", "loss_coefficients", "binary_loss", "collisional_loss", "cooling_rates", "collision_frequency"]
 
 
 def balance_constant(dim: int) -> float:
@@ -105,15 +105,15 @@ def partner_density(mixture, number_density) -> np.ndarray:
     if number_density is None:
         return mixture.number_density
     n = real_array("number_density", number_density)
-    try:
-        np.broadcast_shapes(n.shape, mixture.number_density.shape)
-    except ValueError:
-        raise ParameterError("number_density",
-                             f"give {mixture.n_species} values (one per species), got shape "
-                             f"{n.shape}") from None
     if n.ndim == 0 or n.shape[-1] != mixture.n_species:
         raise ParameterError("number_density", f"give {mixture.n_species} values (one per "
                                                f"species), got shape {n.shape}")
+    try:
+        np.broadcast_shapes(n.shape, mixture.number_density.shape)
+    except ValueError:
+        raise ParameterError("number_density", f"shape {n.shape} does not broadcast with the "
+                                               f"mixture's batch, shape "
+                                               f"{mixture.number_density.shape}") from None
     if not np.all(np.isfinite(n)) or np.any(n < 0):
         raise ParameterError("number_density", "must be finite and >= 0")
     return n
