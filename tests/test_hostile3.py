@@ -795,3 +795,13 @@ def test_run_sweep_checks_its_cluster_options_before_it_starts(tmp_path, kw, par
                       'mass_ratio = [1, 2]\nalpha = [0.9]\n[compute]\ntheory = true\n')
     refused(param, lambda: run_sweep(spec, tmp_path / "r.nc", **kw))
     assert list(tmp_path.iterdir()) == []
+
+
+def test_open_results_of_an_empty_path_asks_for_a_path():
+    """open_results('') is no "folder ." (Path('') is the current folder): the empty
+    path itself is named."""
+    from granmix.sweep import open_results
+
+    with pytest.raises(ParameterError, match="is empty") as info:
+        open_results("")
+    assert info.value.param == "path"

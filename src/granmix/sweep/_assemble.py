@@ -18,6 +18,7 @@ from __future__ import annotations
 import csv as _csv
 import io
 import json
+import os
 import re
 from pathlib import Path
 
@@ -284,6 +285,8 @@ def open_results(path, load: bool | None = None) -> xr.Dataset:
     if not isinstance(path, (str, Path)) and not hasattr(path, "__fspath__"):
         raise ParameterError("path", f"give the path of a sweep's netCDF file, got "
                                      f"{type(path).__name__}")
+    if not os.fspath(path):  # Path("") is "." (the current folder)
+        raise ParameterError("path", "is empty: give the path of a sweep's netCDF file")
     path = Path(path)
     if not path.exists():
         raise ParameterError("path", f"{path} does not exist")
