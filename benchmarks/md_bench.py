@@ -5,10 +5,11 @@ Configurations (those of the issue and of FSmallenburg/EDMD's paper):
 0.1, 0.3, 0.45; a binary mixture (diameter ratio 0.6, half and half) at 0.3
 and 0.45 (10,976 particles); the same binary mixture inelastic (alpha 0.9)
 under white noise (the default kick rate, 1.5 kicks per collision at
-alpha = 0.9), printed as a ratio to its elastic run; the cost per
-collision from 1e4 to 1e6 particles (packing 0.3; with a peer, the peer's
-too, at the nearest sizes 4 m^3 of its fcc start); the bytes of state per
-particle.  Each run starts from the lattice, melts for 30 collisions per
+alpha = 0.9), printed as a ratio to its elastic run (steps of the two
+alternated, at least 3 of each); the cost per
+collision from 1e4 to 1e6 particles (packing 0.3, the sizes timed in turn,
+interleaved; with a peer, the peer's too, at the nearest sizes 4 m^3 of its
+fcc start); the bytes of state per particle.  Each run starts from the lattice, melts for 30 collisions per
 particle (not timed; 5 for the cost-per-collision points), then times a
 fixed number of collisions as a run does them: in steps of the default
 length (``DEFAULT_STEP``, 1 collision per particle: records at every step's
@@ -137,15 +138,12 @@ def main(argv=None):
     points = [(10976, 0.1, 1.0), (10976, 0.3, 1.0), (10976, 0.45, 1.0),
               (108000, 0.1, 1.0), (108000, 0.3, 1.0), (108000, 0.45, 1.0),
               (10976, 0.3, 0.6), (10976, 0.45, 0.6)]
-    elastic_binary = {}
     for n, phi, ratio in points if not args.scaling_only else []:
         coll = per if n < 50000 else per / 4
         rep = build(n, phi, ratio, collisions=coll, steps=k)
         rates = []
         cps, wps, epc = timed(rep, k, lambda: rates.append(
             peer(n, phi, ratio, max(coll * n / 2, 1e6))))  # >= 1 s: CPU clock ticks
-        if ratio != 1.0:
-            elastic_binary[phi] = cps
         p = None if rates[0] is None else max(rates)
         name = f"{n} one species phi={phi}" if ratio == 1 else f"{n} binary 0.6 phi={phi}"
         print(f"{name:<38} {cps / 1e6:>12.3f} {wps / 1e6:>8.3f} {epc:>11.2f} "
@@ -153,33 +151,56 @@ def main(argv=None):
               f"{'-' if p is None or p != p else f'{p / 1e6:.3f}':>9} "
               f"{'-' if p is None or p != p else f'{cps / p:.2f}':>6}")
     for phi in (0.3,) if not args.scaling_only else ():
+        # its steps alternate with those of the elastic binary, so that the ratio
+        # compares the two at the same moments of the run
+        k2 = max(k, 3)
         rep = build(10976, phi, 0.6, alpha=0.9, heating=WhiteNoise(), collisions=per,
-                    steps=k)
-        cps, wps, epc = timed(rep, k)
+                    steps=k2)
+        elastic = build(10976, phi, 0.6, collisions=per, steps=k2)
+        pairs = [(_timed_step(rep), _timed_step(elastic)) for _ in range(k2)]
+        cps, wps, epc = max((w for w, _ in pairs), key=lambda r: r[0])
+        best_elastic = max(e[0] for _, e in pairs)
         print(f"{f'10976 binary 0.6 phi={phi} a=0.9 white':<38} {cps / 1e6:>12.3f} "
               f"{wps / 1e6:>8.3f} {epc:>11.2f} {state_bytes(rep):>10.0f}   "
-              f"vs elastic binary: {cps / elastic_binary[phi]:.2f}")
+              f"vs elastic binary: {cps / best_elastic:.2f} (median of {k2} alternated "
+              f"steps {np.median([w[0] / e[0] for w, e in pairs]):.2f})")
     if args.scaling:
-        print("\ncost per collision, one species, phi = 0.3")
-        base = peer_base = None
-        for n in args.scaling:
-            n = int(n)
-            coll = max(1.0, min(per, 4e6 / n))
-            rep = build(n, 0.3, collisions=coll, melt=MELT_SCALING, steps=k)
-            rates = []
-            n4 = fcc_size(n)  # the peer's fcc start: 4 m^3 particles
-            cps, wps, epc = timed(rep, k, lambda: rates.append(
-                peer(n4, 0.3, 1.0, max(coll * n4 / 2, 1e6))))
-            ns = 1e9 / cps
-            base = base or ns
-            line = (f"  N = {n:>8}: {ns:8.0f} ns per collision (x{ns / base:.2f}), "
-                    f"{state_bytes(rep):.0f} B/particle")
-            if rates and rates[0] is not None:
-                pns = 1e9 / max(rates)
-                peer_base = peer_base or pns
-                line += f"; peer at N = {n4}: {pns:.0f} ns (x{pns / peer_base:.2f})"
-            print(line)
+        scaling(args.scaling, per, k)
 
+
+def scaling(sizes, per, k):
+    """The cost per collision at each of ``sizes`` particles (packing 0.3), the
+    sizes interleaved: round r times one step of each (the order rotated every
+    round; the peer, if any, after each), so that a drift of the machine's speed
+    over the minutes of the run falls on every size alike.  Prints the fastest
+    step of each size and the median over rounds of its ratio to the first size
+    timed in the same round."""
+    print("\ncost per collision, one species, phi = 0.3 (sizes interleaved)")
+    sizes = [int(n) for n in sizes]
+    # about 2e6 collisions a timing at every size (seconds, not milliseconds: a
+    # short step of a small system is mostly its records and the clock's grain)
+    colls = [max(1.0, min(25 * per, 4e6 / n)) for n in sizes]
+    reps = [build(n, 0.3, collisions=c, melt=MELT_SCALING, steps=k)
+            for n, c in zip(sizes, colls)]
+    ns = [[] for _ in sizes]
+    peer_ns = [[] for _ in sizes]
+    for r in range(k):
+        for j in np.roll(np.arange(len(sizes)), -r):
+            ns[j].append(1e9 / _timed_step(reps[j])[0])
+            n4 = fcc_size(sizes[j])  # the peer's fcc start: 4 m^3 particles
+            rate = peer(n4, 0.3, 1.0, max(colls[j] * n4 / 2, 1e6))
+            if rate is not None:
+                peer_ns[j].append(1e9 / rate)
+    for j, n in enumerate(sizes):
+        best = min(ns[j])
+        line = (f"  N = {n:>8}: {best:8.0f} ns per collision (x{best / min(ns[0]):.2f}; "
+                f"median of rounds x{np.median(np.divide(ns[j], ns[0])):.2f}), "
+                f"{state_bytes(reps[j]):.0f} B/particle")
+        if peer_ns[j]:
+            pb = min(peer_ns[j])
+            line += (f"; peer at N = {fcc_size(n)}: {pb:.0f} ns "
+                     f"(x{pb / min(peer_ns[0]):.2f})")
+        print(line)
 
 if __name__ == "__main__":
     main()
