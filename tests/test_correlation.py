@@ -45,9 +45,14 @@ def test_dense_models_check_dimension_and_close_packing():
         Mixture.binary(1, 1, 1, 0.9, dim=2, correlation="bmcsl", packing=0.2)
     with pytest.raises(ParameterError, match="^chi: 'jenkins-mancini' is for 2D"):
         Mixture.binary(1, 1, 1, 0.9, dim=3, correlation="jenkins-mancini", packing=0.2)
-    with pytest.raises(ParameterError, match="^packing: .*close packing 0.7405"):
+    with pytest.raises(ParameterError, match="^packing: .*close packing 0.74048 in 3D"):
         Mixture.binary(1, 1, 1, 0.9, correlation="bmcsl", packing=0.75)
     with pytest.raises(ParameterError, match="^packing: .*close packing 0.9069"):
         Mixture.binary(1, 1, 1, 0.9, dim=2, correlation="jenkins-mancini", packing=0.95)
     with pytest.raises(ParameterError, match="^chi: unknown model"):
         Mixture.binary(1, 1, 1, 0.9, correlation="percus")
+    # at close packing itself the two numbers read alike (0.61685 "past" 0.6169 before)
+    from granmix.mixture import close_packing
+    with pytest.raises(ParameterError, match=r"^packing: 0\.61685 is at or past close "
+                                             r"packing 0\.61685 in 4D"):
+        Mixture.binary(1, 1, 1, 0.9, dim=4, correlation="bmcsl", packing=close_packing(4))

@@ -422,7 +422,7 @@ class Mixture:
                            f"{', '.join(_correlation.MODELS)}")
             if model != "boltzmann" and np.any((phi := self.packing) >= limit):
                 raise ParameterError(
-                    "packing", f"{_show(phi)} is at or past close packing {limit:.4g} in "
+                    "packing", f"{_show(phi)} is at or past close packing {_show(limit)} in "
                                f"{self.dim}D (the densities and diameters set it unless a "
                                "packing fraction is given)")
             chi = _correlation.MODELS[model](self)
