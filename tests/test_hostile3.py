@@ -805,3 +805,15 @@ def test_open_results_of_an_empty_path_asks_for_a_path():
     with pytest.raises(ParameterError, match="is empty") as info:
         open_results("")
     assert info.value.param == "path"
+
+
+def test_short_option_after_per_species_values_is_an_option():
+    """``--number-density 1 -1 -q``: the values stop at ``-q`` (it was read as a third
+    value, 'number_density: '-q' is not a number'); negative values such as ``-1`` and
+    ``-inf`` stay values."""
+    from granmix.cli import join_multi_values
+
+    assert join_multi_values(["--number-density", "1", "-1", "-q", "--json"]) == [
+        "--number-density=1 -1", "-q", "--json"]
+    assert join_multi_values(["--mass", "1", "-inf", "-h"]) == ["--mass=1 -inf", "-h"]
+    assert join_multi_values(["--alpha", "-NaN", "-1e-3"]) == ["--alpha=-NaN -1e-3"]

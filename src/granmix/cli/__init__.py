@@ -45,6 +45,15 @@ def _current_option(tok: str) -> str:
     return tok
 
 
+def _is_option(tok: str) -> bool:
+    """Whether a token after a per-species option starts the next option: ``--name``,
+    or a short one (``-q``, ``-h``), not a negative value (``-1``, ``-inf``)."""
+    if tok.startswith("--"):
+        return True
+    return (len(tok) > 1 and tok[0] == "-" and tok[1:].isalpha()
+            and tok[1:].lower() not in ("inf", "infinity", "nan"))
+
+
 def join_multi_values(args):
     """Gather the values after a per-species option up to the next option (and read a
     former option name as its new one)."""
@@ -55,7 +64,7 @@ def join_multi_values(args):
         if tok in MULTI_VALUE_OPTIONS:
             values = []
             i += 1
-            while i < len(args) and not (args[i].startswith("--") or args[i] in ("-h",)):
+            while i < len(args) and not _is_option(args[i]):
                 values.append(args[i])
                 i += 1
             out.append(f"{tok}={' '.join(values)}")
