@@ -632,7 +632,8 @@ def test_a_folder_option_refuses_a_device_or_fifo(capsys, tmp_path, monkeypatch,
     if target == "fifo":
         os.mkfifo(tmp_path / "fifo")
     code, _, err = cli(capsys, *args, target)
-    assert code == 2 and "exists and is not a folder" in one_line(err)
+    what = "a character device" if target == "/dev/null" else "a FIFO"
+    assert code == 2 and f"exists and is {what}, not a folder" in one_line(err)
 
 
 def test_reproduce_in_python_refuses_an_empty_folder_name(tmp_path, monkeypatch):

@@ -442,7 +442,7 @@ def test_a_table_that_is_a_pipe_is_refused_not_waited_on(capsys, tmp_path):
     os.mkfifo(fifo)
     code, _, err = cli(capsys, "ratio", "--table", str(fifo), "--alpha", "0.9")
     assert code == 2, err
-    assert "table:" in one_line(err) and "is not a regular file" in one_line(err)
+    assert "table:" in one_line(err) and "is a FIFO, not a regular file" in one_line(err)
 
 
 @pytest.mark.skipif(not __import__("os").path.exists("/dev/full"), reason="needs /dev/full")

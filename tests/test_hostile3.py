@@ -817,3 +817,31 @@ def test_short_option_after_per_species_values_is_an_option():
         "--number-density=1 -1", "-q", "--json"]
     assert join_multi_values(["--mass", "1", "-inf", "-h"]) == ["--mass=1 -inf", "-h"]
     assert join_multi_values(["--alpha", "-NaN", "-1e-3"]) == ["--alpha=-NaN -1e-3"]
+
+
+def test_every_reader_names_what_a_path_that_is_no_file_is(tmp_path):
+    """One check (granmix._atomic.not_regular) for the readers of specs, tables,
+    records and results: each names what the path is, read off the file system."""
+    import os
+    import socket
+
+    from granmix._atomic import not_regular
+    from granmix.sweep import open_results
+
+    (tmp_path / "f").write_text("x")
+    os.mkfifo(tmp_path / "p")
+    (tmp_path / "d").mkdir()
+    sock = socket.socket(socket.AF_UNIX)
+    try:
+        sock.bind(str(tmp_path / "s"))
+        (tmp_path / "l").symlink_to(tmp_path / "p")
+        assert not_regular(tmp_path / "f") is None
+        assert [not_regular(tmp_path / k) for k in "pdsl"] == [
+            "a FIFO", "a folder", "a socket", "a FIFO"]
+        assert not_regular("/dev/null") == "a character device"
+    finally:
+        sock.close()
+    with pytest.raises(FileNotFoundError):
+        not_regular(tmp_path / "missing")
+    with pytest.raises(ParameterError, match="is a FIFO, not a sweep"):
+        open_results(tmp_path / "p")

@@ -43,7 +43,25 @@ from granmix.errors import OutputError
 
 __all__ = ["atomic_path", "atomic_open", "atomic_write_bytes", "atomic_write_text",
            "check_writable", "check_free_space", "remove_stale_temps", "resolve_target",
-           "current_umask", "is_ours_prefix", "save_figure"]
+           "current_umask", "is_ours_prefix", "save_figure", "file_kind", "not_regular"]
+
+
+def file_kind(mode: int) -> str:
+    """What a file of ``mode`` (``os.stat``'s ``st_mode``) is, in words."""
+    return ("a regular file" if stat.S_ISREG(mode) else "a folder" if stat.S_ISDIR(mode)
+            else "a FIFO" if stat.S_ISFIFO(mode) else "a character device"
+            if stat.S_ISCHR(mode) else "a block device" if stat.S_ISBLK(mode)
+            else "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+
+
+def not_regular(path) -> str | None:
+    """None where the existing ``path`` (symlinks followed) is a regular file, and
+    otherwise what it is ("a folder", "a FIFO", "a character device", ...): the
+    readers' one check before they open a file (a FIFO blocks the open, a device
+    such as /dev/zero reads without end).  ``os.stat``'s OSError passes through
+    (FileNotFoundError for a missing path)."""
+    mode = os.stat(path).st_mode
+    return None if stat.S_ISREG(mode) else file_kind(mode)
 
 
 def current_umask() -> int:
@@ -84,9 +102,7 @@ def resolve_target(path, param: str = "out") -> tuple[Path, str]:
         return target, "file"
     if stat.S_ISCHR(mode) or stat.S_ISFIFO(mode):
         return target, "stream"
-    what = ("a folder" if stat.S_ISDIR(mode) else "a block device" if stat.S_ISBLK(mode)
-            else "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
-    raise OutputError(param, f"{path} is {what}; give the path of a file")
+    raise OutputError(param, f"{path} is {file_kind(mode)}; give the path of a file")
 
 
 def _fail(param, path, exc: OSError) -> OutputError:

@@ -18,13 +18,12 @@ import hashlib
 import io
 import json
 import os
-import stat
 import warnings
 from pathlib import Path
 
 import numpy as np
 
-from granmix._atomic import atomic_write_bytes, atomic_write_text
+from granmix._atomic import atomic_write_bytes, atomic_write_text, not_regular
 from granmix.errors import RecordWarning
 
 __all__ = ["seal", "unseal", "write_record", "read_record", "write_arrays", "read_arrays",
@@ -95,8 +94,9 @@ def _read(path, decode, check):
     path = Path(path)
     try:
         # a FIFO would block the read, a device (/dev/zero) be read without end
-        if not stat.S_ISREG(os.stat(path).st_mode):
-            _warn(path, "not a regular file (a folder, a device or a FIFO)")
+        what = not_regular(path)
+        if what is not None:
+            _warn(path, f"{what}, not a regular file")
             return None
         raw = path.read_bytes()
     except FileNotFoundError:

@@ -14,6 +14,7 @@ import os
 
 import click
 
+from granmix._atomic import not_regular
 from granmix.errors import ParameterError
 from granmix.heating import HEATINGS, heating_from_name
 from granmix.mixture import Mixture
@@ -38,7 +39,8 @@ class PathParam(click.Path):
         # or a socket (--cache /dev/null) passed and failed at the first write
         if not self.file_okay and isinstance(value, (str, os.PathLike)) \
                 and os.path.exists(value) and not os.path.isdir(value):
-            self.fail(f"{os.fspath(value)} exists and is not a folder", param, ctx)
+            what = not_regular(value) or "a regular file"
+            self.fail(f"{os.fspath(value)} exists and is {what}, not a folder", param, ctx)
         return super().convert(value, param, ctx)
 
 

@@ -41,12 +41,11 @@ import csv
 import io
 import os
 import re
-import stat
 from dataclasses import dataclass
 
 import numpy as np
 
-from granmix._atomic import atomic_path
+from granmix._atomic import atomic_path, not_regular
 from granmix.cli._options import (ALPHA_REQUIRED, CHI_CHOICES, HEATING_CHOICES,
                                  expand_multi, heating_from_options, parse_alpha, parse_floats)
 from granmix.errors import OutputError, ParameterError
@@ -118,9 +117,10 @@ def _ratio(res, i, j):
 # ------------------------------------------------------------------ reading
 def _header(path) -> list[str]:
     try:
-        if not stat.S_ISREG(os.stat(path).st_mode):
+        what = not_regular(path)
+        if what is not None:
             # read more than once (header, blocks, the error path): not a pipe or device
-            raise ParameterError("table", f"{path!r} is not a regular file (a pipe, "
+            raise ParameterError("table", f"{path!r} is {what}, not a regular file (a pipe, "
                                           "device or folder cannot be read more than once; "
                                           "save the table to a file)")
         with open(path, encoding="utf-8-sig", newline="") as fh:

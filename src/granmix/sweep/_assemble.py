@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from granmix._atomic import atomic_open, atomic_path
+from granmix._atomic import atomic_open, atomic_path, not_regular
 from granmix._labels import VOCABULARY
 from granmix.sweep._spec import SweepSpec
 from granmix.sweep._store import is_sweep_output, is_sweep_table
@@ -288,10 +288,14 @@ def open_results(path, load: bool | None = None) -> xr.Dataset:
     if not os.fspath(path):  # Path("") is "." (the current folder)
         raise ParameterError("path", "is empty: give the path of a sweep's netCDF file")
     path = Path(path)
-    if not path.exists():
-        raise ParameterError("path", f"{path} does not exist")
-    if not path.is_file():
-        raise ParameterError("path", f"{path} is a folder, a device or a FIFO, not a file")
+    try:
+        what = not_regular(path)
+    except FileNotFoundError:
+        raise ParameterError("path", f"{path} does not exist") from None
+    except OSError as exc:
+        raise ParameterError("path", f"cannot read {path}: {exc.strerror or exc}") from None
+    if what is not None:
+        raise ParameterError("path", f"{path} is {what}, not a sweep's netCDF file")
     if load not in (None, True, False):
         raise ParameterError("load", f"must be True, False or None, got {load!r}")
     # the integer variables keep their fill value undecoded (as in :func:`assemble`):

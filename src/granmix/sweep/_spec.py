@@ -31,7 +31,6 @@ import os
 import json
 import math
 import re
-import stat
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from granmix import _correlation
+from granmix._atomic import not_regular
 from granmix.errors import ParameterError, SpecError
 from granmix.heating import HEATINGS, option_names
 from granmix._labels import RENAMED, renamed_key
@@ -278,9 +278,10 @@ def load_spec(path, *, validate: bool = True) -> SweepSpec:
     path = Path(path)
     try:
         # a FIFO would block the open, a device (/dev/zero) be read without end
-        if not stat.S_ISREG(os.stat(path).st_mode):
-            raise SpecError("spec", "not a regular file (a folder, a device or a FIFO); "
-                                    "give the path of a TOML file", where=str(path))
+        what = not_regular(path)
+        if what is not None:
+            raise SpecError("spec", f"{what}, not a regular file; give the path of a TOML "
+                                    "file", where=str(path))
         with open(path, "rb") as fh:
             raw = fh.read(MAX_SPEC_BYTES + 1)
         if len(raw) > MAX_SPEC_BYTES:
