@@ -845,3 +845,30 @@ def test_every_reader_names_what_a_path_that_is_no_file_is(tmp_path):
         not_regular(tmp_path / "missing")
     with pytest.raises(ParameterError, match="is a FIFO, not a sweep"):
         open_results(tmp_path / "p")
+
+
+@pytest.mark.parametrize("engine", ["dsmc", "md"])
+def test_a_refused_checkpoint_leaves_no_lock_file_behind(tmp_path, engine):
+    """A checkpoint refused (a foreign file at it, here at the second replica's path)
+    left a '.NAME.lock' beside the user's file, and the first replica's lock taken:
+    now the run takes all its locks or none, and takes away the lock files it made."""
+    import importlib
+
+    from granmix.errors import OutputError
+
+    simulate = importlib.import_module(f"granmix.{engine}").simulate
+    extra = {"packing": 0.1} if engine == "md" else {}
+    mix = Mixture.binary(1.0, 1.0, 1.0, 0.9, **extra)
+    foreign = tmp_path / "run.ckpt.r1"
+    foreign.write_text("my notes\n")
+    with pytest.raises(OutputError, match="not a granmix"):
+        simulate(mix, WhiteNoise(), particles=200, collisions=4, burn_in=1, workers=2,
+                 checkpoint=tmp_path / "run.ckpt")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.ckpt.r1"]
+    assert foreign.read_text() == "my notes\n"
+    # a lock file that was there before (another run's, now finished) stays
+    (tmp_path / ".run.ckpt.r1.lock").touch()
+    with pytest.raises(OutputError, match="not a granmix"):
+        simulate(mix, WhiteNoise(), particles=200, collisions=4, burn_in=1, workers=2,
+                 checkpoint=tmp_path / "run.ckpt")
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".run.ckpt.r1.lock", "run.ckpt.r1"]

@@ -659,8 +659,7 @@ def simulate(mixture: Mixture, heating, *, particles: int = 20000, collisions: f
     check_speed_range(mixture, heating, init)
     paths = [None if checkpoint is None else replica_checkpoint_path(checkpoint, k, workers)
              for k in range(workers)]
-    locks = [_checkpoint_lock(path, cfg, resume, force) for path, cfg in zip(paths, cfgs)
-             if path is not None]
+    locks = _checkpoint_locks(paths, cfgs, resume, force)
     bar, report_for = progress_reporter(progress, workers, "dsmc")
     t_start = time.perf_counter()
     extra = []
@@ -811,6 +810,7 @@ class _CheckpointLock:
 
     def __init__(self, path: Path):
         lock = path.with_name(f".{path.name}.lock")
+        self.path, self.made = lock, not os.path.lexists(lock)
         try:
             lock.parent.mkdir(parents=True, exist_ok=True)
             self.fh = open(lock, "a+")
@@ -823,8 +823,13 @@ class _CheckpointLock:
             raise StoreError("checkpoint", f"another granmix run is using {path}; wait for "
                                            "it to finish or choose another file") from None
 
-    def close(self):
+    def close(self, refused: bool = False):
+        """Unlock.  ``refused``: the run did not start, and a lock file this run made
+        is taken away again (nothing is left beside a file that was refused)."""
         if self.fh is not None:
+            if refused and self.made:
+                with contextlib.suppress(OSError):
+                    os.unlink(self.path)  # still locked: no other run holds it
             with contextlib.suppress(OSError):
                 fcntl.flock(self.fh.fileno(), fcntl.LOCK_UN)
             self.fh.close()
@@ -869,9 +874,26 @@ def _checkpoint_lock(path: Path, cfg, resume: bool, force: bool,
             if mine and not resume:
                 log.info("checkpoint %s of the same run is replaced (no --resume)", path)
     except BaseException:
-        lock.close()
+        lock.close(refused=True)
         raise
     return lock
+
+
+def _checkpoint_locks(paths, cfgs, resume: bool, force: bool, fmt: str | None = None,
+                      engine: str = "DSMC") -> list:
+    """The locks of every replica's checkpoint (``_checkpoint_lock``; a path None has
+    none), all or none: where one is refused, those taken are let go, their lock files
+    taken away if this run made them."""
+    locks = []
+    try:
+        for path, cfg in zip(paths, cfgs):
+            if path is not None:
+                locks.append(_checkpoint_lock(path, cfg, resume, force, fmt, engine))
+    except BaseException:
+        for lock in locks:
+            lock.close(refused=True)
+        raise
+    return locks
 
 
 def _run_parallel(cfgs, paths, interval, resume, report_for, factory=Replica,

@@ -14,7 +14,7 @@ import numpy as np
 from granmix.dsmc import _estimators as E
 from granmix.dsmc._engine import HIST_BINS, RECORD_STEPS
 from granmix.dsmc import DSMCResult, RunInfo
-from granmix.dsmc._run import (PROCESS_BYTES, _check_memory, _check_number, _checkpoint_lock,
+from granmix.dsmc._run import (PROCESS_BYTES, _check_memory, _check_number, _checkpoint_locks,
                                _no_steady_state,
                                check_speed_range, check_step,
                                _run_parallel, _run_replica, check_run_arguments,
@@ -314,8 +314,7 @@ resume, progress, samples, initial_temperatures :
                 and header.get("version") != FORMAT_VERSION:
             raise ParameterError("checkpoint", old_format_message(path, header))
     # checked writable, not another run's or a foreign file (unless force), locked
-    locks = [_checkpoint_lock(path, cfg, resume, force, FORMAT, "EDMD")
-             for path, cfg in zip(paths, cfgs) if path is not None]
+    locks = _checkpoint_locks(paths, cfgs, resume, force, FORMAT, "EDMD")
     bar, report_for = progress_reporter(progress, workers, "md")
 
     try:
