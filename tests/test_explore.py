@@ -112,6 +112,27 @@ def test_bad_values_name_their_control(query, field, words):
     assert str(info.value).split(":")[0].split()[0] in (field, "sauce")
 
 
+def test_every_bad_control_is_named_at_once():
+    """Several bad values: each control gets its own message (the page marks them all,
+    not only the first); one that depends on a bad one (the heating's species on the
+    mixture) waits for it."""
+    from granmix.explore._state import FieldErrors
+
+    query = {"alpha": "1.5", "noise": "abc", "y": "zzz", "xmin": "x", "bath": "7",
+             "heating": "elastic-bath"}
+    with pytest.raises(FieldErrors) as info:
+        build_point(parse_state(query))
+    errors = info.value.errors
+    assert list(errors) == ["alpha", "noise", "y", "xmin"]  # bath: after the mixture
+    assert info.value.field == "alpha" and str(info.value) == errors["alpha"]
+    for field, message in errors.items():
+        assert message.split(":")[0] == field, message
+    # the mixture good again: the bath species is checked against it
+    with pytest.raises(FieldErrors) as info:
+        build_point(parse_state({**query, "alpha": "0.9", "noise": "1"}))
+    assert list(info.value.errors) == ["bath", "y", "xmin"]
+
+
 @pytest.mark.parametrize("query", [
     {"packing": "1e308"},  # densities of 1e307: their sum overflowed (a warning, a 500)
     {"x": "packing"},  # dilute: the packing only sets the density scale, past 1 here
@@ -265,6 +286,8 @@ def test_curve_endpoint(client):
     assert bad.status_code == 422
     assert list(bad.json()["errors"]) == ["alpha"]
     assert "Traceback" not in bad.text
+    both = client.get("/api/curve?mass=1,3.6&alpha=1.5&xmax=abc")
+    assert both.status_code == 422 and list(both.json()["errors"]) == ["alpha", "xmax"]
 
 
 def test_no_steady_state_is_said(client):

@@ -118,6 +118,15 @@ def test_page_in_chromium(browser, server, capsys):
     assert "\u2014" == page.text_content("#temperature-ratio")
     assert "invalid" in page.get_attribute("#alpha", "class")
 
+    # two bad values: both marked, each with its own message
+    page.fill("#xmax", "abc")
+    page.wait_for_function("document.getElementById('error-xmax').textContent.length > 0")
+    assert "alpha" in page.text_content("#error-alpha")
+    assert "invalid" in page.get_attribute("#xmax", "class")
+    assert page.text_content("#point-message") == "fix the marked values"
+    page.fill("#xmax", "")
+    page.wait_for_function("document.getElementById('error-xmax').textContent.length == 0")
+
     # back to a good value, then a short DSMC check draws its point with an error bar
     before = revision(page)
     page.fill("#alpha", "0.85")

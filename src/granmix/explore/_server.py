@@ -12,8 +12,8 @@ Routes
 ``GET /api/dsmc/JOB``      its state, progress and result
 ``DELETE /api/dsmc/JOB``   cancel it
 
-A bad query is answered with status 422 and ``{"errors": {control: message}}``,
-never a traceback.  Nothing is fetched from the network.
+A bad query is answered with status 422 and ``{"errors": {control: message}}``
+(every bad control that can be checked, each with its message), never a traceback.  Nothing is fetched from the network.
 """
 
 from __future__ import annotations
@@ -37,8 +37,8 @@ from granmix import __version__
 from granmix.cli._options import CHI_CHOICES, HEATING_CHOICES, dump_json
 from granmix.explore._curve import compute_curve
 from granmix.explore._jobs import Jobs, Limits
-from granmix.explore._state import (AXES, QUANTITIES, FieldError, State, build_point, closures,
-                                   parse_state, to_query)
+from granmix.explore._state import (AXES, QUANTITIES, FieldError, FieldErrors, State,
+                                   build_point, closures, parse_state, to_query)
 from granmix.mixture import ParameterError
 
 __all__ = ["create_app", "STATIC", "plotly_js_path", "running", "bind"]
@@ -58,6 +58,8 @@ def _json(payload, status: int = 200) -> Response:
 
 
 def _errors(exc: Exception, status: int = 422) -> Response:
+    if isinstance(exc, FieldErrors):  # every bad control at once
+        return _json({"ok": False, "errors": exc.errors}, status)
     field = exc.field if isinstance(exc, FieldError) else "species"
     return _json({"ok": False, "errors": {field: str(exc)}}, status)
 

@@ -60,6 +60,16 @@ class FieldError(ParameterError):
         self.field = field_name
 
 
+class FieldErrors(FieldError):
+    """Bad values of several controls: ``errors`` maps each control to its message;
+    ``field`` and the message are the first one's."""
+
+    def __init__(self, errors: Mapping):
+        first = next(iter(errors))
+        super().__init__(first, errors[first])
+        self.errors = dict(errors)
+
+
 def field_of(exc: Exception) -> str:
     """The control a :class:`ParameterError` of the library belongs to.
 
@@ -187,69 +197,96 @@ class Point:
         return {} if self.closure == "gaussian" else {"closure": self.closure}
 
 
+class _Collect:
+    """The errors of :func:`build_point`, one per control, in the order checked."""
+
+    def __init__(self):
+        self.errors: dict[str, str] = {}
+
+    def __call__(self, fn, *args):
+        """``fn(*args)``, or None with its error filed under its control."""
+        try:
+            return fn(*args)
+        except ParameterError as exc:
+            self.errors.setdefault(field_of(exc), str(exc))
+            return None
+
+    def refuse(self, field_name: str, message: str):
+        self.errors.setdefault(field_name, message)
+
+
+def _choice(field_name: str, value: str, choices, what: str):
+    if value not in choices:
+        raise FieldError(field_name, f"{field_name}: unknown {what} {value!r}; choose one of "
+                                     f"{', '.join(choices)}")
+    return value
+
+
 def build_point(state: State) -> Point:
-    """Parse and validate every value of ``state``; raise :class:`FieldError` on the first bad one."""
-    dim = parse_integer("dim", state.dim or "3")
-    if state.heating not in HEATING_CHOICES:
-        raise FieldError("heating", f"heating: unknown mechanism {state.heating!r}; choose one "
-                         f"of {', '.join(HEATING_CHOICES)}")
-    if state.chi not in CHI_CHOICES:
-        raise FieldError("chi", f"chi: unknown model {state.chi!r}; choose one of "
-                         f"{', '.join(CHI_CHOICES)}")
-    if state.closure not in closures():
-        raise FieldError("closure", f"closure: unknown closure {state.closure!r}; choose one of "
-                         f"{', '.join(closures())}")
-    packing = parse_number("packing", state.packing) if state.packing else None
+    """Parse and validate every value of ``state``.  Raises :class:`FieldErrors` with
+    the error of every bad control that can be checked (those that depend on a bad one,
+    such as the heating's species on the mixture, are checked once it is good); its
+    ``field`` and message are the first one's."""
+    check = _Collect()
+    dim = check(parse_integer, "dim", state.dim or "3")
+    check(_choice, "heating", state.heating, HEATING_CHOICES, "mechanism")
+    check(_choice, "chi", state.chi, CHI_CHOICES, "model")
+    check(_choice, "closure", state.closure, closures(), "closure")
+    packing = check(parse_number, "packing", state.packing) if state.packing else None
     if state.alpha_pairs:
         alpha = (" ".join(f"{k}={v}" for k, v in state.alpha_pairs.items()),)
     else:
         alpha = _tokens(state.alpha)
-    try:
-        mixture = mixture_from_options(dim, _tokens(state.mass), _tokens(state.diameter),
-                                       _tokens(state.number_density), alpha, state.chi, packing)
-        n = mixture.n_species
-        heating = heating_from_options(
-            state.heating, parse_number("noise", state.noise or "1"),
-            parse_number("temperature", state.temperature or "1"),
-            parse_integer("bath", state.bath or "2"), parse_integer("tracer", state.tracer or "1"), n,
-            power=_tokens(state.power), refuse_unused=False)  # the page keeps every field
-        granmix.theory._steady.check_heating(mixture, heating)
-    except FieldError:
-        raise
-    except ParameterError as exc:
-        raise FieldError(field_of(exc), str(exc)) from None
-    axis = state.x or (("alpha12" if n >= 2 else "alpha11") if state.alpha_pairs else "alpha")
+    mixture = heating = None
+    if not check.errors.keys() & {"dim", "chi", "packing"}:
+        mixture = check(mixture_from_options, dim, _tokens(state.mass), _tokens(state.diameter),
+                        _tokens(state.number_density), alpha, state.chi, packing)
+    noise = check(parse_number, "noise", state.noise or "1")
+    temperature = check(parse_number, "temperature", state.temperature or "1")
+    bath = check(parse_integer, "bath", state.bath or "2")
+    tracer = check(parse_integer, "tracer", state.tracer or "1")
+    n = None if mixture is None else mixture.n_species
+    if n is not None and not check.errors.keys() & {"heating", "noise", "temperature", "bath",
+                                                    "tracer"}:
+        heating = check(heating_from_options, state.heating, noise, temperature, bath, tracer,
+                        n, _tokens(state.power), False)  # the page keeps every field
+        if heating is not None:
+            check(granmix.theory._steady.check_heating, mixture, heating)
+    axis = state.x or (("alpha12" if n is None or n >= 2 else "alpha11")
+                       if state.alpha_pairs else "alpha")
     if axis == "size-ratio":  # the former name, for one release
         warn_renamed("x=size-ratio", "x=diameter-ratio", stacklevel=2)
         axis = "diameter-ratio"
     match = PAIR_AXIS.match(axis)
     if match:
         i, j = int(match.group(1)), int(match.group(2))
-        if not (i <= n and j <= n):
-            raise FieldError("x", f"x: {axis} names a species outside 1..{n}")
+        if n is not None and not (i <= n and j <= n):
+            check.refuse("x", f"x: {axis} names a species outside 1..{n}")
     elif axis not in AXES:
-        raise FieldError("x", f"x: unknown axis {axis!r}; choose one of {', '.join(AXES)} "
-                         "or alphaIJ")
+        check.refuse("x", f"x: unknown axis {axis!r}; choose one of {', '.join(AXES)} "
+                          "or alphaIJ")
     elif axis == "alpha" and state.alpha_pairs:
-        raise FieldError("x", "x: the alpha axis sets every pair; with alpha per pair choose "
-                         "the axis of one pair (alpha11, alpha12, ...)")
-    elif axis in ("mass-ratio", "diameter-ratio", "number-fraction") and n < 2:
-        raise FieldError("x", f"x: {axis} needs at least two species")
-    if state.y not in QUANTITIES:
-        raise FieldError("y", f"y: unknown quantity {state.y!r}; choose one of "
-                         f"{', '.join(QUANTITIES)}")
+        check.refuse("x", "x: the alpha axis sets every pair; with alpha per pair choose "
+                          "the axis of one pair (alpha11, alpha12, ...)")
+    elif axis in ("mass-ratio", "diameter-ratio", "number-fraction") and n is not None \
+            and n < 2:
+        check.refuse("x", f"x: {axis} needs at least two species")
+    check(_choice, "y", state.y, QUANTITIES, "quantity")
     pair = (0, 1)
     if state.y == "ratio":
-        text = state.ratio or ("12" if n >= 2 else "11")
+        text = state.ratio or ("12" if n is None or n >= 2 else "11")
         if not (len(text) == 2 and text.isdigit()):
-            raise FieldError("ratio", f"ratio: {text!r} must be two species digits like '12'")
-        pair = (int(text[0]) - 1, int(text[1]) - 1)
-        if not (0 <= pair[0] < n and 0 <= pair[1] < n):
-            raise FieldError("ratio", f"ratio: {text!r} names a species outside 1..{n}")
-    xmin = parse_number("xmin", state.xmin) if state.xmin else None
-    xmax = parse_number("xmax", state.xmax) if state.xmax else None
+            check.refuse("ratio", f"ratio: {text!r} must be two species digits like '12'")
+        else:
+            pair = (int(text[0]) - 1, int(text[1]) - 1)
+            if n is not None and not (0 <= pair[0] < n and 0 <= pair[1] < n):
+                check.refuse("ratio", f"ratio: {text!r} names a species outside 1..{n}")
+    xmin = check(parse_number, "xmin", state.xmin) if state.xmin else None
+    xmax = check(parse_number, "xmax", state.xmax) if state.xmax else None
     if xmin is not None and xmax is not None and not xmin < xmax:
-        raise FieldError("xmax", f"xmax: must be larger than xmin ({xmin:g}), got {xmax:g}")
+        check.refuse("xmax", f"xmax: must be larger than xmin ({xmin:g}), got {xmax:g}")
+    if check.errors:
+        raise FieldErrors(check.errors)
     return Point(state=state, mixture=mixture, heating=heating, closure=state.closure,
                  axis=axis, quantity=state.y, pair=pair, xrange=(xmin, xmax))
 

@@ -228,7 +228,8 @@ async function update() {
   if (!body.ok) {
     showErrors(body.errors);
     $("temperature-ratio").textContent = "\u2014";
-    $("point-message").textContent = "fix the marked value";
+    $("point-message").textContent = Object.keys(body.errors).length > 1
+      ? "fix the marked values" : "fix the marked value";
     $("plot").classList.add("stale");
     return;
   }
