@@ -378,9 +378,9 @@ _MESSAGES = {
                 "sigma_ij^(d-1) n_j) overflow or vanish in floating point"),
     "nothing dissipates": ("no steady state: nothing dissipates the injected "
                            "energy (temperatures grow without bound)"),
-    "out of range": ("steady state out of floating-point range: T1/T2 is found but "
-                     "the temperatures or cooling rates overflow or underflow; "
-                     "rescale the units"),
+    "out of range": ("steady state out of floating-point range: the temperatures or "
+                     "cooling rates overflow or underflow in the units given, so no value "
+                     "is given (T1/T2 neither); rescale the units"),
 }
 
 
