@@ -28,7 +28,8 @@ from granmix.errors import ParameterError
 from granmix.mixture import real_array
 
 __all__ = ["log_pair_weights", "balance_constant", "pair_weight", "partner_density",
-           "energy_loss", "loss_coefficients", "binary_loss", "collisional_loss", "cooling_rates", "collision_frequency"]
+           "energy_loss", "loss_coefficients", "binary_loss", "collisional_loss",
+           "cooling_rates", "collision_frequency"]
 
 
 def balance_constant(dim: int) -> float:
