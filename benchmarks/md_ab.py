@@ -64,30 +64,27 @@ def kernel_state(rep, kernels) -> list:
     return [have[k] for k in names]
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("old", help="path of the previous _kernels.py")
+def add_run_arguments(ap, coll: float, melt: float, rounds: int) -> None:
+    """The run's options, shared by the paired benchmarks (``melted_replica`` reads them)."""
     ap.add_argument("particles", type=int)
     ap.add_argument("packing", type=float)
-    ap.add_argument("--coll", type=float, default=2.0, help="collisions per particle a round")
-    ap.add_argument("--melt", type=float, default=30.0, help="collisions per particle first")
-    ap.add_argument("--rounds", type=int, default=30)
+    ap.add_argument("--coll", type=float, default=coll, help="collisions per particle a round")
+    ap.add_argument("--melt", type=float, default=melt, help="collisions per particle first")
+    ap.add_argument("--rounds", type=int, default=rounds)
     ap.add_argument("--ratio", type=float, default=1.0, help="diameter ratio (binary)")
-    ap.add_argument("--alpha", type=float, default=1.0, help="restitution coefficient")
+    ap.add_argument("--alpha", type=float, default=None,
+                    help="restitution coefficient (default 1, 0.9 with --white-noise)")
     ap.add_argument("--white-noise", action="store_true", help="white-noise heating")
-    ap.add_argument("--sort-every", type=float, default=None,
-                    help="collisions per particle between two spatial sorts (both kernels)")
-    ap.add_argument("--new-trajectory", action="store_true",
-                    help="the change alters the trajectory: do not compare the end states")
-    a = ap.parse_args(argv)
-    spec = importlib.util.spec_from_file_location("md_ab_old_kernels", a.old)
-    old = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = old  # importable by name: numba's cache reloads it so
-    spec.loader.exec_module(old)
+
+
+def melted_replica(a) -> Replica:
+    """The replica of the options ``a`` (``add_run_arguments``), melted for ``a.melt``
+    collisions per particle in one step, then set to steps of ``a.coll``."""
+    alpha = a.alpha if a.alpha is not None else (0.9 if a.white_noise else 1.0)
     if a.ratio == 1.0:
-        mix = Mixture.create([1.0], [1.0], [1.0], a.alpha, dim=3, packing=a.packing)
+        mix = Mixture.create([1.0], [1.0], [1.0], alpha, dim=3, packing=a.packing)
     else:
-        mix = Mixture.create([1.0, a.ratio ** 3], [1.0, a.ratio], [1.0, 1.0], a.alpha, dim=3,
+        mix = Mixture.create([1.0, a.ratio ** 3], [1.0, a.ratio], [1.0, 1.0], alpha, dim=3,
                              packing=a.packing)
     total = a.melt + a.coll * (a.rounds + 1)
     heating = WhiteNoise() if a.white_noise else None
@@ -97,6 +94,48 @@ def main(argv=None):
     rep.fpar[0] = a.melt  # one step of melting, then steps of --coll
     rep.advance(1)
     rep.fpar[0] = a.coll
+    return rep
+
+
+def paired_rounds(run: dict, state: dict, rec, k0: int, rounds: int):
+    """Alternate one step of each of the two ``run[name](*state[name], ...)`` (the
+    order swapped every round) after a warm-up step of each: (CPU seconds of each,
+    the per-round ratios first/second)."""
+    first, second = run
+    step = {name: k0 for name in run}
+
+    def one(name):
+        p0 = time.process_time()
+        run[name](*state[name], DK.ZIG_X, DK.ZIG_R, 1, step[name], *rec)
+        step[name] += 1
+        return time.process_time() - p0
+
+    one(first), one(second)  # compile (or load) and warm up
+    cpu = {first: 0.0, second: 0.0}
+    ratios = []
+    for r in range(rounds):
+        order = (first, second) if r % 2 == 0 else (second, first)
+        t = {name: one(name) for name in order}
+        for name in t:
+            cpu[name] += t[name]
+        ratios.append(t[first] / t[second])
+    return cpu, ratios
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("old", help="path of the previous _kernels.py")
+    add_run_arguments(ap, coll=2.0, melt=30.0, rounds=30)
+    ap.add_argument("--sort-every", type=float, default=None,
+                    help="collisions per particle between two spatial sorts (both kernels)")
+    ap.add_argument("--new-trajectory", action="store_true",
+                    help="the change alters the trajectory: do not compare the end states")
+    a = ap.parse_args(argv)
+    spec = importlib.util.spec_from_file_location("md_ab_old_kernels", a.old)
+    old = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = old  # importable by name: numba's cache reloads it so
+    spec.loader.exec_module(old)
+    rep = melted_replica(a)
     if a.sort_every is not None:  # sorts counted as if made at this rate from the start
         every = max(1, int(round(a.sort_every * a.particles / 2)))
         rep.ipar[6] = every
@@ -106,23 +145,7 @@ def main(argv=None):
     # made by the replica; the two kernels must agree on all others)
     state = {name: kernel_state(rep, mod) for name, mod in (("old", old), ("new", K))}
     run = {"old": old.run_steps, "new": K.run_steps}
-    k0 = int(round(a.melt / a.coll))
-    step = {"old": k0, "new": k0}
-
-    def one(name):
-        p0 = time.process_time()
-        run[name](*state[name], DK.ZIG_X, DK.ZIG_R, 1, step[name], *rec)
-        step[name] += 1
-        return time.process_time() - p0
-
-    one("old"), one("new")  # compile (or load) and warm up
-    cpu = {"old": 0.0, "new": 0.0}
-    ratios = []
-    for r in range(a.rounds):
-        t = {name: one(name) for name in (("old", "new") if r % 2 == 0 else ("new", "old"))}
-        for name in t:
-            cpu[name] += t[name]
-        ratios.append(t["old"] / t["new"])
+    cpu, ratios = paired_rounds(run, state, rec, int(round(a.melt / a.coll)), a.rounds)
     same = np.array_equal(state["old"][0], state["new"][0])
     assert same or a.new_trajectory, "the trajectories differ"
     coll = a.coll * a.particles / 2 * a.rounds

@@ -16,17 +16,13 @@ holds, and checks that the two copies end bitwise equal:
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 
-from granmix import Mixture, WhiteNoise
-from granmix.dsmc import _kernels as DK
 from granmix.md import _engine as E
 from granmix.md import _kernels as K
-from granmix.md import default_kicks
 
-from md_ab import kernel_state, state_args
+from md_ab import add_run_arguments, kernel_state, melted_replica, paired_rounds, state_args
 
 
 def huge_pages_kib() -> int:
@@ -43,29 +39,10 @@ def huge_pages_kib() -> int:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("particles", type=int)
-    ap.add_argument("packing", type=float)
-    ap.add_argument("--coll", type=float, default=1.0, help="collisions per particle a round")
-    ap.add_argument("--melt", type=float, default=20.0, help="collisions per particle first")
-    ap.add_argument("--rounds", type=int, default=16)
-    ap.add_argument("--ratio", type=float, default=1.0, help="diameter ratio (binary)")
-    ap.add_argument("--white-noise", action="store_true", help="white-noise heating, alpha 0.9")
+    add_run_arguments(ap, coll=1.0, melt=20.0, rounds=16)
     a = ap.parse_args(argv)
-    alpha = 0.9 if a.white_noise else 1.0
-    if a.ratio == 1.0:
-        mix = Mixture.create([1.0], [1.0], [1.0], alpha, dim=3, packing=a.packing)
-    else:
-        mix = Mixture.create([1.0, a.ratio ** 3], [1.0, a.ratio], [1.0, 1.0], alpha, dim=3,
-                             packing=a.packing)
-    total = a.melt + a.coll * (a.rounds + 1)
     E.HUGE_PARTICLES = 10**18  # the replica itself in separate arrays
-    rep = E.Replica(E.Config(mixture=mix, heating=WhiteNoise() if a.white_noise else None,
-                             particles=a.particles, collisions=total, burn_in=a.melt,
-                             step=a.coll, samples=total, seed=1, replica=0,
-                             kicks=default_kicks(mix)))
-    rep.fpar[0] = a.melt
-    rep.advance(1)
-    rep.fpar[0] = a.coll
+    rep = melted_replica(a)
     rec = [r[:1].copy() for r in rep._rec]
     plain = kernel_state(rep, K)
     names = state_args(K)
@@ -75,25 +52,9 @@ def main(argv=None):
     for k in hot:
         laid[k][...] = arrays[k]
     block = [laid[k] if k in laid else arr.copy() for k, arr in zip(names, plain)]
-    state = {"separate": plain, "block": block}
-    k0 = int(round(a.melt / a.coll))
-    step = {"separate": k0, "block": k0}
-
-    def one(name):
-        p0 = time.process_time()
-        K.run_steps(*state[name], DK.ZIG_X, DK.ZIG_R, 1, step[name], *rec)
-        step[name] += 1
-        return time.process_time() - p0
-
-    one("separate"), one("block")  # warm up
-    cpu = {"separate": 0.0, "block": 0.0}
-    ratios = []
-    for r in range(a.rounds):
-        order = ("separate", "block") if r % 2 == 0 else ("block", "separate")
-        t = {name: one(name) for name in order}
-        for name in t:
-            cpu[name] += t[name]
-        ratios.append(t["separate"] / t["block"])
+    run = {"separate": K.run_steps, "block": K.run_steps}
+    cpu, ratios = paired_rounds(run, {"separate": plain, "block": block}, rec,
+                                int(round(a.melt / a.coll)), a.rounds)
     same = all(np.array_equal(x, y) for x, y in zip(plain, block))
     assert same, "the two layouts' trajectories differ"
     coll = a.coll * a.particles / 2 * a.rounds
