@@ -50,6 +50,10 @@ def test_every_column_round_trips_for_three_species(capsys, tmp_path):
                                                   rel=1e-12)
         assert got["success"][k] and got["message"][k] == "steady state found"
     assert np.isnan(got["diameter2"][1])  # an empty cell is written back empty
+    # in the file's text too (it read "nan", as if NaN had been given); a result that
+    # was not found stays "nan"
+    row = (tmp_path / "o.csv").read_text().splitlines()[2].split(",")
+    assert row[:4] == ["1", "3", "0.5", ""]
 
 
 @pytest.mark.parametrize("data,line,words", [

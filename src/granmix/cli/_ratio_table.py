@@ -622,11 +622,12 @@ def _run(path, header, out, as_json, defaults, force, loading) -> bool:
     table["success"] = success
     table["message"] = message
     ordered = len(groups) == 1 and np.array_equal(next(iter(groups.values())), np.arange(rows))
+    blank = frozenset(header)  # an empty input cell is written back empty, not as nan
     if ordered and out is not None and not as_json:
-        _write(table, out, as_json, force, solve)
+        _write(table, out, as_json, force, solve, blank)
     else:
         solve(lambda start, stop: None)
-        _write(table, out, as_json, force)
+        _write(table, out, as_json, force, blank=blank)
     return bool(success.all())
 
 
@@ -721,24 +722,25 @@ def _ours(target) -> bool:
                                    and "T1" in first) or first.startswith("{")
 
 
-def _write(table, out, as_json, force, solve=None):
-    """Write ``table``; with ``solve`` (CSV only), run it and write its rows as they come."""
+def _write(table, out, as_json, force, solve=None, blank=frozenset()):
+    """Write ``table``; with ``solve`` (CSV only), run it and write its rows as they come.
+    ``blank``: the columns whose NaN cells are empty cells of the CSV (the inputs')."""
     if out is None:
         import click
 
         buf = io.StringIO()
-        _dump(table, buf, as_json)
+        _dump(table, buf, as_json, blank=blank)
         click.echo(buf.getvalue(), nl=False)
         return
     with atomic_path(out, overwrite=_ours, force=force) as tmp:
         try:
             with open(tmp, "w", encoding="utf-8", newline="") as fh:
-                _dump(table, fh, as_json, solve)
+                _dump(table, fh, as_json, solve, blank)
         except OSError as exc:
             raise OutputError("out", f"cannot write {out}: {exc.strerror}") from None
 
 
-def _dump(table, fh, as_json, solve=None):
+def _dump(table, fh, as_json, solve=None, blank=frozenset()):
     if as_json:
         import json
 
@@ -755,21 +757,21 @@ def _dump(table, fh, as_json, solve=None):
     raw = fh.buffer if hasattr(fh, "buffer") else None
     sink = raw if raw is not None else fh
     if solve is None:
-        _write_rows(columns, sink, [(0, len(columns["success"]))])
+        _write_rows(columns, sink, [(0, len(columns["success"]))], blank)
     else:
-        _stream(columns, sink, solve)
+        _stream(columns, sink, solve, blank)
     if raw is not None:
         raw.flush()
 
 
-def _stream(columns, sink, solve):
+def _stream(columns, sink, solve, blank=frozenset()):
     """Run ``solve``, writing the rows it has finished in a thread as they come."""
     import queue
     from concurrent.futures import ThreadPoolExecutor
 
     ready = queue.SimpleQueue()
     with ThreadPoolExecutor(max_workers=1) as pool:
-        writer = pool.submit(_write_rows, columns, sink, iter(ready.get, None))
+        writer = pool.submit(_write_rows, columns, sink, iter(ready.get, None), blank)
         try:
             solve(lambda start, stop: ready.put((start, stop)))
         finally:
@@ -777,15 +779,23 @@ def _stream(columns, sink, solve):
             writer.result()
 
 
-def _arrow_rows(columns, start, stop):
+def _arrow_rows(columns, start, stop, blank=frozenset()):
     """Rows start..stop-1 of ``columns`` as an Arrow table (text as a dictionary of its
-    values, an empty cell (NaN) as an empty text), built from the arrays' buffers:
+    values, an empty cell (NaN) as an empty text; NaN in a number column of ``blank``
+    as a null, which the CSV writer leaves empty), built from the arrays' buffers:
     :func:`pyarrow.array` imports pandas."""
     import pyarrow as pa
 
     arrays = []
-    for column in columns.values():
+    for name, column in columns.items():
         column = column[start:stop]
+        if name in blank and column.dtype.kind == "f" and np.isnan(column).any():
+            column = np.ascontiguousarray(column)
+            valid = np.packbits(~np.isnan(column), bitorder="little")
+            arrays.append(pa.Array.from_buffers(pa.from_numpy_dtype(column.dtype),
+                                                len(column), [pa.py_buffer(valid),
+                                                              pa.py_buffer(column)]))
+            continue
         if column.dtype.kind == "b":
             arrays.append(_arrow(pa.bool_(), np.packbits(column, bitorder="little"),
                                  len(column)))
@@ -851,7 +861,7 @@ def _cell(value) -> str:
     return value if isinstance(value, str) else "" if _isnan(value) else str(value)
 
 
-def _write_rows(columns, sink, ranges):
+def _write_rows(columns, sink, ranges, blank=frozenset()):
     """The rows of ``columns`` in ``ranges`` (an iterable of (start, stop), in order) as
     CSV into ``sink`` (a binary or a text file), formatted by Arrow in blocks of
     WRITE_ROWS, two blocks at a time in threads (Arrow's formatting releases the GIL):
@@ -872,7 +882,8 @@ def _write_rows(columns, sink, ranges):
 
     def block(start, stop):
         out = pa.BufferOutputStream(memory_pool=memory)
-        pacsv.write_csv(_arrow_rows(columns, start, stop), out, options, memory_pool=memory)
+        pacsv.write_csv(_arrow_rows(columns, start, stop, blank), out, options,
+                        memory_pool=memory)
         return out.getvalue()
 
     def put(buf):
