@@ -872,3 +872,21 @@ def test_a_refused_checkpoint_leaves_no_lock_file_behind(tmp_path, engine):
         simulate(mix, WhiteNoise(), particles=200, collisions=4, burn_in=1, workers=2,
                  checkpoint=tmp_path / "run.ckpt")
     assert sorted(p.name for p in tmp_path.iterdir()) == [".run.ckpt.r1.lock", "run.ckpt.r1"]
+
+
+def test_a_path_with_a_nul_byte_is_named_not_a_value_error():
+    """'a\\x00b' reached os.stat and raised ValueError ('embedded null byte') from the
+    readers and the writer; each now says, in its own error, that no file has that name."""
+    from granmix.dsmc import simulate
+    from granmix.errors import OutputError, SpecError
+    from granmix.sweep import load_spec, open_results
+
+    bad = "run\x00.nc"
+    with pytest.raises(ParameterError, match="NUL byte") as info:
+        open_results(bad)
+    assert info.value.param == "path"
+    with pytest.raises(SpecError, match="NUL byte"):
+        load_spec(bad)
+    with pytest.raises(OutputError, match="NUL byte") as info:
+        simulate(M, WhiteNoise(), particles=200, collisions=4, burn_in=1, checkpoint=bad)
+    assert info.value.param == "checkpoint"

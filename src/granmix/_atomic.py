@@ -60,8 +60,16 @@ def not_regular(path) -> str | None:
     readers' one check before they open a file (a FIFO blocks the open, a device
     such as /dev/zero reads without end).  ``os.stat``'s OSError passes through
     (FileNotFoundError for a missing path)."""
+    if _has_nul(path):  # os.stat's ValueError, as the OSError every reader reports
+        raise OSError(errno.EINVAL, "the path holds a NUL byte: no file can have that name",
+                      os.fspath(path))
     mode = os.stat(path).st_mode
     return None if stat.S_ISREG(mode) else file_kind(mode)
+
+
+def _has_nul(path) -> bool:
+    name = os.fspath(path)
+    return ("\0" if isinstance(name, str) else b"\0") in name
 
 
 def current_umask() -> int:
@@ -87,6 +95,9 @@ def resolve_target(path, param: str = "out") -> tuple[Path, str]:
     """
     if not os.fspath(path):
         raise OutputError(param, "give a file path, got ''")
+    if _has_nul(path):
+        raise OutputError(param, f"{os.fspath(path)!r} holds a NUL byte: no file can have "
+                                 "that name")
     target = Path(os.path.realpath(os.fspath(path)))
     try:
         st = os.stat(target)
