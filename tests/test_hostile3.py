@@ -890,3 +890,16 @@ def test_a_path_with_a_nul_byte_is_named_not_a_value_error():
     with pytest.raises(OutputError, match="NUL byte") as info:
         simulate(M, WhiteNoise(), particles=200, collisions=4, burn_in=1, checkpoint=bad)
     assert info.value.param == "checkpoint"
+
+
+def test_run_sweep_names_a_csv_path_that_cannot_be_one(tmp_path):
+    """run_sweep(csv='c\x00.csv') raised ValueError comparing the paths, csv=5 TypeError."""
+    import granmix.sweep as sweep
+    from granmix.errors import OutputError
+
+    spec = sweep.parse_spec("[axes]\nalpha = [0.8, 0.9]\n")
+    with pytest.raises(OutputError, match="NUL byte") as info:
+        sweep.run_sweep(spec, tmp_path / "r.nc", csv="c\x00.csv")
+    assert info.value.param == "csv"
+    refused("csv", lambda: sweep.run_sweep(spec, tmp_path / "r.nc", csv=5))
+    assert list(tmp_path.iterdir()) == []

@@ -128,7 +128,15 @@ def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = 
     streamed = spec.n_points > chunk
     check_grid_memory(spec, chunk)
     grid = Grid(spec)
+    if csv is not None and not isinstance(csv, (bool, str, os.PathLike)):
+        raise ParameterError("csv", f"give True, False or the path of the CSV table, got "
+                                    f"{type(csv).__name__}")
     csv_path = None if not csv else (out.with_suffix(".csv") if csv is True else Path(csv))
+    from granmix._atomic import resolve_target
+
+    resolve_target(out, "out")  # a name no file can have (a NUL byte) is refused here
+    if csv_path is not None:
+        resolve_target(csv_path, "csv")
     if csv_path is not None and csv_path.resolve() == out.resolve():
         from granmix.errors import ParameterError
 
