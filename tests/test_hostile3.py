@@ -903,3 +903,11 @@ def test_run_sweep_names_a_csv_path_that_cannot_be_one(tmp_path):
     assert info.value.param == "csv"
     refused("csv", lambda: sweep.run_sweep(spec, tmp_path / "r.nc", csv=5))
     assert list(tmp_path.iterdir()) == []
+    # the writers name their own parameter, for a number as for a NUL byte (TypeError,
+    # and 'out' for write_netcdf's path, before)
+    ds = sweep.run_sweep(spec, tmp_path / "r.nc")
+    for write in (sweep.write_netcdf, sweep.write_csv):
+        for bad in (5, "w\x00.nc"):
+            with pytest.raises(OutputError) as info:
+                write(ds, bad)
+            assert info.value.param == "path", str(info.value)

@@ -93,6 +93,8 @@ def resolve_target(path, param: str = "out") -> tuple[Path, str]:
     ``"stream"`` (a character device or a FIFO, written to directly); raises
     :class:`OutputError` for a folder, a block device or a socket.
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise OutputError(param, f"give a file path, got {type(path).__name__}")
     if not os.fspath(path):
         raise OutputError(param, "give a file path, got ''")
     if _has_nul(path):

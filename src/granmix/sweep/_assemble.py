@@ -266,8 +266,7 @@ def write_netcdf(ds: xr.Dataset, path, *, force: bool = False) -> None:
     """Write ``ds`` to ``path`` (h5netcdf) atomically.  An existing file that is
     no granmix sweep's netCDF is refused (OutputError) unless ``force``."""
     _check_dataset(ds)
-    path = Path(path)
-    with atomic_path(path, overwrite=is_sweep_output, force=force) as tmp:
+    with atomic_path(path, param="path", overwrite=is_sweep_output, force=force) as tmp:
         ds.to_netcdf(tmp, engine="h5netcdf")
 
 
@@ -345,7 +344,8 @@ def write_csv(ds: xr.Dataset, path, *, force: bool = False) -> None:
         arr = var.transpose(*dims, *extra).values.reshape((size,) + tuple(ds.sizes[d] for d in extra))
         variables.append((name, arr))
     columns, values = csv_columns(np.arange(size), axes, variables)
-    with atomic_open(path, "w", newline="", overwrite=is_sweep_table, force=force) as fh:
+    with atomic_open(path, "w", newline="", param="path", overwrite=is_sweep_table,
+                     force=force) as fh:
         write_csv_rows(fh, values, header=columns)
 
 
