@@ -1,21 +1,20 @@
 """EDMD throughput benchmark: collisions per second of CPU time, one core.
 
-Configurations (those of the issue and of FSmallenburg/EDMD's paper):
-3D elastic one-species spheres at 10,976 and 108,000 particles, packing
-0.1, 0.3, 0.45; a binary mixture (diameter ratio 0.6, half and half) at 0.3
-and 0.45 (10,976 particles); the same binary mixture inelastic (alpha 0.9)
-under white noise (the default kick rate, 1.5 kicks per collision at
-alpha = 0.9), printed as a ratio to its elastic run (steps of the two
-alternated, at least 3 of each); the cost per
-collision from 1e4 to 1e6 particles (packing 0.3, the sizes timed in turn,
-interleaved; with a peer, the peer's too, at the nearest sizes 4 m^3 of its
-fcc start); the bytes of state per particle.  Each run starts from the lattice, melts for 30 collisions per
-particle (not timed; 5 for the cost-per-collision points), then times a
-fixed number of collisions as a run does them: in steps of the default
-length (``DEFAULT_STEP``, 1 collision per particle: records at every step's
-end, g(r) and the overlap check every ``GR_EVERY`` = 5), CPU time of this
-process, so that other load on the machine counts less; wall time printed
-beside it.
+Configurations (those of the issue and of FSmallenburg/EDMD's paper): 3D
+elastic one-species spheres at 10,976 and 108,000 particles, packing 0.1, 0.3,
+0.45; a binary mixture (diameter ratio 0.6, half and half) at 0.3 and 0.45
+(10,976 particles); the same binary mixture inelastic (alpha 0.9) under white
+noise (the default kick rate, 1.5 kicks per collision at alpha = 0.9), printed
+as a ratio to its elastic run (steps of the two alternated, at least 3 of
+each); the cost per collision from 1e4 to 1e6 particles (packing 0.3, the
+sizes timed in turn, interleaved; with a peer, the peer's too, at the nearest
+sizes 4 m^3 of its fcc start); the bytes of state per particle. Each run
+starts from the lattice, melts for 30 collisions per particle (not timed; 5
+for the cost-per-collision points), then times a fixed number of collisions as
+a run does them: in steps of the default length (``DEFAULT_STEP``, 1 collision
+per particle: records at every step's end, g(r) and the overlap check every
+``GR_EVERY`` = 5), CPU time of this process, so that other load on the machine
+counts less; wall time printed beside it.
 
 A peer code is measured in the same run when GRANMIX_PEER_EDMD holds a
 command line with the placeholders {particles}, {packing}, {ratio}

@@ -23,8 +23,8 @@ from numba import njit
 __all__ = ["BATCHES", "batch_values", "mean_and_error", "ratio_and_error", "kurtosis_from_q",
            "BLOCKS", "SERIES_POINTS", "add_to_blocks", "add_to_series", "block_summary",
            "pooled_mean_and_error", "pooled_ratio_and_error", "pool_blocks", "ERROR_LEVELS",
-           "MIN_LEVEL_BLOCKS", "block_levels", "blocked_mean_and_error", "blocked_error", "ar1_factor", "AR1_MAX",
-           "blocked_ratio_and_error"]
+           "MIN_LEVEL_BLOCKS", "block_levels", "blocked_mean_and_error", "blocked_error",
+           "ar1_factor", "AR1_MAX", "blocked_ratio_and_error"]
 
 #: batches per replica for the batch-means error estimate
 BATCHES = 20

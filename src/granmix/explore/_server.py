@@ -13,7 +13,8 @@ Routes
 ``DELETE /api/dsmc/JOB``   cancel it
 
 A bad query is answered with status 422 and ``{"errors": {control: message}}``
-(every bad control that can be checked, each with its message), never a traceback.  Nothing is fetched from the network.
+(every bad control that can be checked, each with its message), never a traceback.
+Nothing is fetched from the network.
 """
 
 from __future__ import annotations

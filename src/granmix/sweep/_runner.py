@@ -132,17 +132,15 @@ def run_sweep(spec, out, *, workers: int | None = None, scheduler: str | None = 
         raise ParameterError("csv", f"give True, False or the path of the CSV table, got "
                                     f"{type(csv).__name__}")
     csv_path = None if not csv else (out.with_suffix(".csv") if csv is True else Path(csv))
-    from granmix._atomic import resolve_target
+    from granmix._atomic import (check_free_space, check_writable, remove_stale_temps,
+                                 resolve_target)
 
-    resolve_target(out, "out")  # a name no file can have (a NUL byte) is refused here
-    if csv_path is not None:
-        resolve_target(csv_path, "csv")
-    if csv_path is not None and csv_path.resolve() == out.resolve():
-        from granmix.errors import ParameterError
-
+    # the files the two paths name (symlinks followed; a name no file can have, such
+    # as one with a NUL byte, refused here)
+    out_target = resolve_target(out, "out")[0]
+    if csv_path is not None and resolve_target(csv_path, "csv")[0] == out_target:
         raise ParameterError("csv", f"the CSV table would be written over the netCDF file "
                                     f"{out}; give --out a .nc name")
-    from granmix._atomic import check_free_space, check_writable, remove_stale_temps
 
     # read back (resume, ownership); a file that is no sweep's output is refused
     # here, before its store folder is made, unless force
