@@ -130,6 +130,10 @@ def main(argv=None):
                     help="collisions per particle between two spatial sorts (both kernels)")
     ap.add_argument("--new-trajectory", action="store_true",
                     help="the change alters the trajectory: do not compare the end states")
+    ap.add_argument("--fetch", type=int, choices=(0, 1, 2), default=None,
+                    help="the new copy's prefetch level (ipar[8]: 0 none, 1 rows and heads, "
+                         "2 also the cells' first rows), the old copy keeping the replica's: "
+                         "with OLD the installed _kernels.py, a paired test of a threshold")
     a = ap.parse_args(argv)
     spec = importlib.util.spec_from_file_location("md_ab_old_kernels", a.old)
     old = importlib.util.module_from_spec(spec)
@@ -144,6 +148,9 @@ def main(argv=None):
     # each kernel gets the arrays it takes (a derived array the old one lacks is
     # made by the replica; the two kernels must agree on all others)
     state = {name: kernel_state(rep, mod) for name, mod in (("old", old), ("new", K))}
+    if a.fetch is not None:  # prefetches are hints: the trajectories stay equal
+        names = state_args(K)
+        state["new"][names.index("ipar")][8] = a.fetch
     run = {"old": old.run_steps, "new": K.run_steps}
     cpu, ratios = paired_rounds(run, state, rec, int(round(a.melt / a.coll)), a.rounds)
     same = np.array_equal(state["old"][0], state["new"][0])

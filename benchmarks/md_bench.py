@@ -8,13 +8,15 @@ noise (the default kick rate, 1.5 kicks per collision at alpha = 0.9), printed
 as a ratio to its elastic run (steps of the two alternated, at least 3 of
 each); the cost per collision from 1e4 to 1e6 particles (packing 0.3, the
 sizes timed in turn, interleaved; with a peer, the peer's too, at the nearest
-sizes 4 m^3 of its fcc start); the bytes of state per particle. Each run
-starts from the lattice, melts for 30 collisions per particle (not timed; 5
-for the cost-per-collision points), then times a fixed number of collisions as
-a run does them: in steps of the default length (``DEFAULT_STEP``, 1 collision
-per particle: records at every step's end, g(r) and the overlap check every
-``GR_EVERY`` = 5), CPU time of this process, so that other load on the machine
-counts less; wall time printed beside it.
+sizes 4 m^3 of its fcc start), beside each size the machine's latency of a
+load that waits on the one before, at random places of a block as large as
+that size's state, and a fit of the cost to it; the bytes of state per
+particle. Each run starts from the lattice, melts for 30 collisions per
+particle (not timed; 5 for the cost-per-collision points), then times a fixed
+number of collisions as a run does them: in steps of the default length
+(``DEFAULT_STEP``, 1 collision per particle: records at every step's end, g(r)
+and the overlap check every ``GR_EVERY`` = 5), CPU time of this process, so
+that other load on the machine counts less; wall time printed beside it.
 
 A peer code is measured in the same run when GRANMIX_PEER_EDMD holds a
 command line with the placeholders {particles}, {packing}, {ratio}
@@ -39,6 +41,7 @@ import shlex
 import subprocess
 import time
 
+import numba
 import numpy as np
 
 from granmix import Mixture, WhiteNoise
@@ -99,6 +102,35 @@ def state_bytes(rep):
     about 160 kB whatever the number of particles)."""
     arrays = [np.asarray(getattr(rep, k)) for k in rep.STATE] + [rep.occ]
     return sum(a.nbytes for a in arrays) / rep.pv.shape[0]
+
+
+@numba.njit(cache=False)
+def _chase(nxt, loads):
+    i = 0
+    for _ in range(loads):
+        i = nxt[i]
+    return i
+
+
+def chain(nbytes, seed=0):
+    """A random cycle through every 64-byte line of a block of ``nbytes`` (Sattolo's
+    shuffle), as an int64 array whose first entry of each line names the next line:
+    following it is one load that waits on the one before, at a random place of the
+    block, the pattern of an event's loads in a state of that size."""
+    lines = max(2, int(nbytes) // 64)
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(lines)
+    nxt = np.zeros(lines * 8, dtype=np.int64)
+    nxt[order * 8] = np.roll(order, -1) * 8  # one cycle through all lines
+    return nxt
+
+
+def load_latency(nxt, loads=4_000_000):
+    """Nanoseconds of CPU time per load along ``chain``'s cycle."""
+    _chase(nxt, 1000)
+    p0 = time.process_time()
+    _chase(nxt, loads)
+    return 1e9 * (time.process_time() - p0) / loads
 
 
 def fcc_size(n):
@@ -173,7 +205,13 @@ def scaling(sizes, per, k):
     round; the peer, if any, after each), so that a drift of the machine's speed
     over the minutes of the run falls on every size alike.  Prints the fastest
     step of each size and the median over rounds of its ratio to the first size
-    timed in the same round."""
+    timed in the same round.
+
+    Beside each step it times the machine's latency of a load that waits on the
+    one before, at random places of a block as large as that size's state
+    (``load_latency``), and fits cost = C + M x latency over the sizes: C the part
+    of a collision that does not depend on where its data lies, M the number of
+    such waits per collision that the growth implies."""
     print("\ncost per collision, one species, phi = 0.3 (sizes interleaved)")
     sizes = [int(n) for n in sizes]
     # about 2e6 collisions a timing at every size (seconds, not milliseconds: a
@@ -181,11 +219,14 @@ def scaling(sizes, per, k):
     colls = [max(1.0, min(25 * per, 4e6 / n)) for n in sizes]
     reps = [build(n, 0.3, collisions=c, melt=MELT_SCALING, steps=k)
             for n, c in zip(sizes, colls)]
+    chains = [chain(state_bytes(r) * n) for r, n in zip(reps, sizes)]
     ns = [[] for _ in sizes]
+    lat = [[] for _ in sizes]
     peer_ns = [[] for _ in sizes]
     for r in range(k):
         for j in np.roll(np.arange(len(sizes)), -r):
             ns[j].append(1e9 / _timed_step(reps[j])[0])
+            lat[j].append(load_latency(chains[j]))
             n4 = fcc_size(sizes[j])  # the peer's fcc start: 4 m^3 particles
             rate = peer(n4, 0.3, 1.0, max(colls[j] * n4 / 2, 1e6))
             if rate is not None:
@@ -194,12 +235,24 @@ def scaling(sizes, per, k):
         best = min(ns[j])
         line = (f"  N = {n:>8}: {best:8.0f} ns per collision (x{best / min(ns[0]):.2f}; "
                 f"median of rounds x{np.median(np.divide(ns[j], ns[0])):.2f}), "
-                f"{state_bytes(reps[j]):.0f} B/particle")
+                f"{state_bytes(reps[j]):.0f} B/particle; load latency in "
+                f"{state_bytes(reps[j]) * n / 2**20:.1f} MiB {min(lat[j]):.1f} ns "
+                f"(x{min(lat[j]) / min(lat[0]):.2f})")
         if peer_ns[j]:
             pb = min(peer_ns[j])
             line += (f"; peer at N = {fcc_size(n)}: {pb:.0f} ns "
                      f"(x{pb / min(peer_ns[0]):.2f})")
         print(line)
+    if len(sizes) > 2:
+        x = np.array([min(v) for v in lat])
+        y = np.array([min(v) for v in ns])
+        (m, c), *_ = np.linalg.lstsq(np.c_[x, np.ones_like(x)], y, rcond=None)
+        fit = c + m * x
+        print(f"  fit: {c:.0f} ns + {m:.1f} waiting loads x latency per collision "
+              f"(largest misfit {np.max(np.abs(fit / y - 1)):.1%}); flat within 2x "
+              f"from N = {sizes[0]} to {sizes[-1]} would need at most "
+              f"{max(c, 0) / (x[-1] - 2 * x[0]):.1f} such loads with this C"
+              if x[-1] > 2 * x[0] else "")
 
 if __name__ == "__main__":
     main()

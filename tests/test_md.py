@@ -366,17 +366,18 @@ def test_neighbour_lists_and_cell_scans_follow_the_same_trajectory(monkeypatch, 
 @pytest.mark.parametrize("phi,heating,alpha", [(0.1, None, 1.0), (0.3, None, 0.8),
                                                (0.3, WhiteNoise(), 0.8), (0.4, None, 0.9)])
 def test_prefetching_changes_nothing(monkeypatch, phi, heating, alpha):
-    """The prefetches of large systems (FETCH_PARTICLES; from packing 0.2 with
-    cell scans also the cells' first rows) are hints to the cache only: with
-    them forced on, a small run (cell scans at 0.1 and 0.3, and neighbour
-    lists under white noise at 0.3 and at 0.4) ends in the same state bit for
-    bit as without."""
+    """The prefetches of large systems (FETCH_PARTICLES; from packing 0.2,
+    FETCH_PARTICLES_DENSE, with cell scans also the cells' first rows) are
+    hints to the cache only: with them forced on, a small run (cell scans at
+    0.1 and 0.3, and neighbour lists under white noise at 0.3 and at 0.4) ends
+    in the same state bit for bit as without."""
     from granmix.md import _engine as E
 
     mix = Mixture.create([1.0, 0.5], [1.0, 0.7], [1.0, 1.0], alpha, dim=3, packing=phi)
     states = []
     for on in (False, True):
         monkeypatch.setattr(E, "FETCH_PARTICLES", 0 if on else 10**9)
+        monkeypatch.setattr(E, "FETCH_PARTICLES_DENSE", 0 if on else 10**9)
         rep = _replica(mix, heating, particles=500, collisions=3.0, step=0.5)
         assert rep.ipar[8] == ((2 if phi >= E.FETCH_ROWS_PACKING else 1) if on else 0)
         assert rep.lists == (phi > 0.35 or heating is not None)
@@ -384,6 +385,24 @@ def test_prefetching_changes_nothing(monkeypatch, phi, heating, alpha):
         states.append([np.asarray(getattr(rep, k)).tobytes() for k in rep.STATE])
     assert states[0] == states[1]
     assert int(rep.tally[K.T_COLL]) == round(rep.n_steps * 0.5 * 500 / 2)
+
+
+def test_prefetching_starts_sooner_at_higher_packing(monkeypatch):
+    """From packing FETCH_ROWS_PACKING on the prefetches (with the cells'
+    first rows) start at FETCH_PARTICLES_DENSE particles, below it at
+    FETCH_PARTICLES: a run between the two thresholds prefetches at 0.3, not
+    at 0.1."""
+    from granmix.md import _engine as E
+
+    monkeypatch.setattr(E, "FETCH_PARTICLES", 501)
+    monkeypatch.setattr(E, "FETCH_PARTICLES_DENSE", 499)
+    for phi, level in ((0.1, 0), (0.3, 2)):
+        mix = Mixture.create([1.0], [1.0], [1.0], 1.0, dim=3, packing=phi)
+        assert _replica(mix, None, particles=500, collisions=1.0, step=0.5).ipar[8] == level
+    monkeypatch.setattr(E, "FETCH_PARTICLES", 500)
+    mix = Mixture.create([1.0], [1.0], [1.0], 1.0, dim=3, packing=0.1)
+    assert _replica(mix, None, particles=500, collisions=1.0, step=0.5).ipar[8] == 1
+    assert E.FETCH_PARTICLES_DENSE < E.FETCH_PARTICLES
 
 
 def _one_buffer(rep, names) -> bool:

@@ -68,6 +68,12 @@ FETCH_PARTICLES = 50_000
 #: particle in each of the 3^d cells around the event's particle (paired A/B
 #: at 108,000 particles: 1.11 and 1.18 at packing 0.3, 0.97 and 0.98 at 0.1)
 FETCH_ROWS_PACKING = 0.2
+#: at those packings the prefetches start from this number of particles on,
+#: where the state leaves the part of the shared cache the machine gives a
+#: process (docs/md.md, Speed: paired 1.21 and 1.01 at 30,000 particles and
+#: packing 0.3, 1.23 at 40,000, 0.95 at 25,000; 1.08 at 30,000 and 0.45; at
+#: packing 0.1 0.87 at 30,000 and 0.83 at 40,000, hence FETCH_PARTICLES there)
+FETCH_PARTICLES_DENSE = 30_000
 #: from this number of particles on, the arrays the event loop reads are laid out
 #: in one block of memory on huge pages (``one_block``): fewer misses of the
 #: address translation cache (docs/md.md, Speed: paired 0.99-1.18 at 108,000
@@ -550,7 +556,10 @@ class Replica:
         recenter = min(max(1, int(round(cfg.recenter / cfg.step))), 2**62)
         m = int(max(2, min(8, math.floor((n / 20.0) ** (1.0 / d)))))
         sort_every = max(1, int(round(SORT_EVERY * n / 2)))
-        fetch = (2 if phi >= FETCH_ROWS_PACKING else 1) if n >= FETCH_PARTICLES else 0
+        if phi >= FETCH_ROWS_PACKING:
+            fetch = 2 if n >= FETCH_PARTICLES_DENSE else 0
+        else:
+            fetch = 1 if n >= FETCH_PARTICLES else 0
         # the homogeneity indices are averaged over the steps from here on (and
         # computed only there)
         self.late_from = self.n_burn + self.n_prod // 2

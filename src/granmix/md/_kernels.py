@@ -53,6 +53,8 @@ SHELL = -20
 #: absorbs rounding)
 CAP = 28
 INF = np.inf
+#: levels of the event tree fetched from the leaf up before a particle's rescheduling
+PATH = 4
 #: levels of the event tree searched for the next event's particle (prefetch)
 LOOK = 5
 
@@ -866,7 +868,7 @@ def _look_ahead(lists, pv, nbr, cc, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt,
     while this one runs: the next event is most likely the earliest of the
     subtrees that the root's winner beat in the top LOOK levels of the event
     tree (the next event is there with probability 1 - 4^-LOOK; prefetches
-    only: no effect on results)."""
+    only: no effect on results).  Returns that particle (unsigned)."""
     leaf0 = first_leaf(tw.shape[0])
     w = tw[ROOT]
     sl = ROOT
@@ -901,6 +903,7 @@ def _look_ahead(lists, pv, nbr, cc, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt,
         _prefetch1(cand_t, u)
         _prefetch1(cand_p, u)
         _prefetch1(cand_cnt, u)
+    return u
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
@@ -934,6 +937,19 @@ def _fetch_rows(pv, cc, head, i, ig):
                     _prefetch(pv, np.uint64(h), 7)
 
 
+@njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
+def _fetch_path(tk, tw, i):
+    """Start fetching the lowest PATH levels of particle i's path in the event
+    tree (its leaf's group of four, their parent's, ...), which the rescheduling
+    of i walks (prefetches)."""
+    c = np.uint64(first_leaf(tw.shape[0]) + i)
+    for _ in range(PATH):
+        b = c & ~np.uint64(3)
+        _prefetch1(tk, b)
+        _prefetch1(tw, b)
+        c = (c >> np.uint64(2)) + np.uint64(2)
+
+
 # ------------------------------------------------------------- main loop
 @njit(cache=True, fastmath=FAST, error_model="numpy", _nrt=False)
 def _events(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt,
@@ -947,12 +963,15 @@ def _events(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_
     calls per collision at packing 0.1 (callgrind; docs/md.md, Speed).  The RNG
     state is read from ``rng`` and written back.  ipar[8] != 0: each event
     starts fetching the data of the next event's particle (``_look_ahead``),
-    the partner's row and the cell-list heads around both particles
-    (``_fetch_cells``) or the rows of its neighbours into the cache, and at its
-    end the cell-list heads around the next event's particle or the neighbour
-    list of its partner; ipar[8] == 2 (cell scans at higher packing): also the
-    rows of the first particle in each of those cells (``_fetch_rows``);
-    prefetches only, no effect on results."""
+    the partner's row, the lowest levels of both particles' paths in the event
+    tree (``_fetch_path``) and the cell-list heads around both particles
+    (``_fetch_cells``) or the rows of its neighbours into the cache; with cell
+    scans, before the rescans, the cell-list heads around the likely next
+    event's particle and its partner's row, counter and cell coordinates; at
+    its end the cell-list heads around the next event's particle or the
+    neighbour list of its partner; ipar[8] == 2 (cell scans at higher packing):
+    also the rows of the first particle in each of those cells
+    (``_fetch_rows``); prefetches only, no effect on results."""
     lists = len(lists_t) > 0  # a constant of the compiled variant
     fetch = ipar[8] != 0
     rows = ipar[8] > 1
@@ -972,9 +991,11 @@ def _events(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_
         if t == INF:
             break
         tally[T_EVENTS] += 1
+        u_next = iu
         if fetch:
-            _look_ahead(lists, pv, nbr, cc, cnt, ev_p, ev_cnt, cand_t, cand_p, cand_cnt,
-                        kick_t, tk, tw)
+            u_next = _look_ahead(lists, pv, nbr, cc, cnt, ev_p, ev_cnt, cand_t, cand_p,
+                                 cand_cnt, kick_t, tk, tw)
+            _fetch_path(tk, tw, i)
             if not lists:
                 _fetch_cells(cc, head, i, ig)
                 if rows:
@@ -993,6 +1014,7 @@ def _events(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_
             if fetch:
                 _prefetch(pv, np.uint64(p), 0)
                 _prefetch(pv, np.uint64(p), 7)
+                _fetch_path(tk, tw, p)
                 if not lists:  # cc has no rows with neighbour lists
                     _prefetch(cc, np.uint64(p), 0)
             _advance(pv, i, t)
@@ -1098,6 +1120,17 @@ def _events(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_
                 _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t,
                         tk, tw, dtc, pc, True)
                 r0 = -1
+        if fetch and not lists and u_next != iu:
+            # the likely next event's particle: its cell heads, its partner's data,
+            # while the rescans run (its row and cc were asked for at the start)
+            _fetch_cells(cc, head, u_next, ig)
+            q = ev_p[u_next]
+            if q >= 0:
+                qu = np.uint64(q)
+                _prefetch(pv, qu, 0)
+                _prefetch(pv, qu, 7)
+                _prefetch1(cnt, qu)
+                _prefetch(cc, qu, 0)
         rs = r1  # each of a colliding pair skips the other
         while r0 >= 0:
             _rescan(lists, r0, rs, t, pv, ctr, nbr, nn, cc, head, occ, nxt, cnt, ev_p, ev_cnt,
