@@ -367,7 +367,8 @@ def test_neighbour_lists_and_cell_scans_follow_the_same_trajectory(monkeypatch, 
                                                (0.3, WhiteNoise(), 0.8), (0.4, None, 0.9)])
 def test_prefetching_changes_nothing(monkeypatch, phi, heating, alpha):
     """The prefetches of large systems (FETCH_PARTICLES; from packing 0.2,
-    FETCH_PARTICLES_DENSE, with cell scans also the cells' first rows) are
+    FETCH_PARTICLES_DENSE, with cell scans also the cells' first rows, and
+    from FETCH_LINKS_PARTICLES their links) are
     hints to the cache only: with them forced on, a small run (cell scans at
     0.1 and 0.3, and neighbour lists under white noise at 0.3 and at 0.4) ends
     in the same state bit for bit as without."""
@@ -378,8 +379,9 @@ def test_prefetching_changes_nothing(monkeypatch, phi, heating, alpha):
     for on in (False, True):
         monkeypatch.setattr(E, "FETCH_PARTICLES", 0 if on else 10**9)
         monkeypatch.setattr(E, "FETCH_PARTICLES_DENSE", 0 if on else 10**9)
+        monkeypatch.setattr(E, "FETCH_LINKS_PARTICLES", 0 if on else 10**9)
         rep = _replica(mix, heating, particles=500, collisions=3.0, step=0.5)
-        assert rep.ipar[8] == ((2 if phi >= E.FETCH_ROWS_PACKING else 1) if on else 0)
+        assert rep.ipar[8] == ((3 if phi >= E.FETCH_ROWS_PACKING else 1) if on else 0)
         assert rep.lists == (phi > 0.35 or heating is not None)
         rep.advance(rep.n_steps)
         states.append([np.asarray(getattr(rep, k)).tobytes() for k in rep.STATE])
@@ -391,18 +393,21 @@ def test_prefetching_starts_sooner_at_higher_packing(monkeypatch):
     """From packing FETCH_ROWS_PACKING on the prefetches (with the cells'
     first rows) start at FETCH_PARTICLES_DENSE particles, below it at
     FETCH_PARTICLES: a run between the two thresholds prefetches at 0.3, not
-    at 0.1."""
+    at 0.1; from FETCH_LINKS_PARTICLES on (level 3) also the first rows' links."""
     from granmix.md import _engine as E
 
+    def level(phi):
+        mix = Mixture.create([1.0], [1.0], [1.0], 1.0, dim=3, packing=phi)
+        return _replica(mix, None, particles=500, collisions=1.0, step=0.5).ipar[8]
+
+    assert E.FETCH_PARTICLES_DENSE < E.FETCH_PARTICLES < E.FETCH_LINKS_PARTICLES
     monkeypatch.setattr(E, "FETCH_PARTICLES", 501)
     monkeypatch.setattr(E, "FETCH_PARTICLES_DENSE", 499)
-    for phi, level in ((0.1, 0), (0.3, 2)):
-        mix = Mixture.create([1.0], [1.0], [1.0], 1.0, dim=3, packing=phi)
-        assert _replica(mix, None, particles=500, collisions=1.0, step=0.5).ipar[8] == level
+    monkeypatch.setattr(E, "FETCH_LINKS_PARTICLES", 501)
+    assert (level(0.1), level(0.3)) == (0, 2)
     monkeypatch.setattr(E, "FETCH_PARTICLES", 500)
-    mix = Mixture.create([1.0], [1.0], [1.0], 1.0, dim=3, packing=0.1)
-    assert _replica(mix, None, particles=500, collisions=1.0, step=0.5).ipar[8] == 1
-    assert E.FETCH_PARTICLES_DENSE < E.FETCH_PARTICLES
+    monkeypatch.setattr(E, "FETCH_LINKS_PARTICLES", 500)
+    assert (level(0.1), level(0.3)) == (1, 3)
 
 
 def _one_buffer(rep, names) -> bool:

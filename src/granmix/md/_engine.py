@@ -74,6 +74,10 @@ FETCH_ROWS_PACKING = 0.2
 #: packing 0.3, 1.23 at 40,000, 0.95 at 25,000; 1.08 at 30,000 and 0.45; at
 #: packing 0.1 0.87 at 30,000 and 0.83 at 40,000, hence FETCH_PARTICLES there)
 FETCH_PARTICLES_DENSE = 30_000
+#: and from this number on also each first particle's link to the next in its
+#: cell, so that the walk of a cell list need not wait for it (paired 1.11 and
+#: 1.09 at 10^6 particles and packing 0.3, 1.04 at 108,000, 0.92 at 40,000)
+FETCH_LINKS_PARTICLES = 200_000
 #: from this number of particles on, the arrays the event loop reads are laid out
 #: in one block of memory on huge pages (``one_block``): fewer misses of the
 #: address translation cache (docs/md.md, Speed: paired 0.99-1.18 at 108,000
@@ -557,7 +561,7 @@ class Replica:
         m = int(max(2, min(8, math.floor((n / 20.0) ** (1.0 / d)))))
         sort_every = max(1, int(round(SORT_EVERY * n / 2)))
         if phi >= FETCH_ROWS_PACKING:
-            fetch = 2 if n >= FETCH_PARTICLES_DENSE else 0
+            fetch = 0 if n < FETCH_PARTICLES_DENSE else 2 if n < FETCH_LINKS_PARTICLES else 3
         else:
             fetch = 1 if n >= FETCH_PARTICLES else 0
         # the homogeneity indices are averaged over the steps from here on (and

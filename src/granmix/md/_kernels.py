@@ -83,7 +83,8 @@ N_TALLY = 11
 # ipar: 0 mode, 1 dim, 2 n_burn, 3 recenter every, 4 hist on, 5 coarse m,
 #       6 collisions between two spatial sorts (0: never), 7 neighbour lists (0: cells),
 #       8 prefetching (0: none, 1: see _steps, 2: also the rows of the cells' first
-#       particles), 9 first step of the homogeneity indices (0 before it)
+#       particles, 3: and their links to the next), 9 first step of the
+#       homogeneity indices (0 before it)
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
@@ -920,9 +921,10 @@ def _fetch_cells(cc, head, i, ig):
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _fetch_rows(pv, cc, head, i, ig):
+def _fetch_rows(pv, cc, head, nxt, i, ig, links):
     """Start fetching the row of the first particle in each of the 3^d cells
-    around i (prefetches; the heads should be in the cache already)."""
+    around i, and with ``links`` its link to the next (prefetches; the heads
+    should be in the cache already)."""
     u = np.uint64(i)
     cx, cy, cz = cc[u, 0], cc[u, 1], cc[u, 2]
     for ox in range(-1, 2):
@@ -935,6 +937,8 @@ def _fetch_rows(pv, cc, head, i, ig):
                 if h >= 0:
                     _prefetch(pv, np.uint64(h), 0)
                     _prefetch(pv, np.uint64(h), 7)
+                    if links:
+                        _prefetch1(nxt, np.uint64(h))
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
@@ -971,10 +975,12 @@ def _events(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_
     its end the cell-list heads around the next event's particle or the
     neighbour list of its partner; ipar[8] == 2 (cell scans at higher packing):
     also the rows of the first particle in each of those cells
-    (``_fetch_rows``); prefetches only, no effect on results."""
+    (``_fetch_rows``); ipar[8] == 3: and their links to the next particle of
+    the cell; prefetches only, no effect on results."""
     lists = len(lists_t) > 0  # a constant of the compiled variant
     fetch = ipar[8] != 0
     rows = ipar[8] > 1
+    links = ipar[8] > 2
     mode = ipar[0]
     dim = ipar[1]
     L0, L1, L2 = g[0], g[1], g[2]
@@ -999,7 +1005,7 @@ def _events(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_
             if not lists:
                 _fetch_cells(cc, head, i, ig)
                 if rows:
-                    _fetch_rows(pv, cc, head, i, ig)
+                    _fetch_rows(pv, cc, head, nxt, i, ig, links)
             else:  # the rows of i's neighbours (its list is in the cache)
                 for q in range(nn[iu]):
                     _prefetch(pv, np.uint64(nbr[iu, q]), 0)
