@@ -975,8 +975,9 @@ def _events(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_
     its end the cell-list heads around the next event's particle or the
     neighbour list of its partner; ipar[8] == 2 (cell scans at higher packing):
     also the rows of the first particle in each of those cells
-    (``_fetch_rows``); ipar[8] == 3: and their links to the next particle of
-    the cell; prefetches only, no effect on results."""
+    (``_fetch_rows``), and between the rescans of a colliding pair those of
+    the partner's cells; ipar[8] == 3: and their links to the next particle
+    of the cell; prefetches only, no effect on results."""
     lists = len(lists_t) > 0  # a constant of the compiled variant
     fetch = ipar[8] != 0
     rows = ipar[8] > 1
@@ -1144,6 +1145,8 @@ def _events(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_
             rs = r0
             r0 = r1
             r1 = -1
+            if rows and not lists and r0 >= 0:  # the partner's cells (heads asked for)
+                _fetch_rows(pv, cc, head, nxt, r0, ig, links)
         clock[0] = t
         if fetch and not lists:
             # the next event's particle is the root now: its cell heads
