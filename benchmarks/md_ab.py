@@ -130,10 +130,11 @@ def main(argv=None):
                     help="collisions per particle between two spatial sorts (both kernels)")
     ap.add_argument("--new-trajectory", action="store_true",
                     help="the change alters the trajectory: do not compare the end states")
-    ap.add_argument("--fetch", type=int, choices=(0, 1, 2), default=None,
+    ap.add_argument("--fetch", type=int, choices=(0, 1, 2, 3), default=None,
                     help="the new copy's prefetch level (ipar[8]: 0 none, 1 rows and heads, "
-                         "2 also the cells' first rows), the old copy keeping the replica's: "
-                         "with OLD the installed _kernels.py, a paired test of a threshold")
+                         "2 also the cells' first rows, 3 and their links), the old copy "
+                         "keeping the replica's: with OLD the installed _kernels.py, a "
+                         "paired test of a threshold")
     a = ap.parse_args(argv)
     spec = importlib.util.spec_from_file_location("md_ab_old_kernels", a.old)
     old = importlib.util.module_from_spec(spec)

@@ -248,11 +248,12 @@ def scaling(sizes, per, k):
         y = np.array([min(v) for v in ns])
         (m, c), *_ = np.linalg.lstsq(np.c_[x, np.ones_like(x)], y, rcond=None)
         fit = c + m * x
-        print(f"  fit: {c:.0f} ns + {m:.1f} waiting loads x latency per collision "
-              f"(largest misfit {np.max(np.abs(fit / y - 1)):.1%}); flat within 2x "
-              f"from N = {sizes[0]} to {sizes[-1]} would need at most "
-              f"{max(c, 0) / (x[-1] - 2 * x[0]):.1f} such loads with this C"
-              if x[-1] > 2 * x[0] else "")
+        line = (f"  fit: {c:.0f} ns + {m:.1f} waiting loads x latency per collision "
+                f"(largest misfit {np.max(np.abs(fit / y - 1)):.1%})")
+        if x[-1] > 2 * x[0]:  # cost(last) <= 2 cost(first): m (x_last - 2 x_first) <= c
+            line += (f"; flat within 2x from N = {sizes[0]} to {sizes[-1]} would need "
+                     f"at most {max(c, 0) / (x[-1] - 2 * x[0]):.1f} such loads with this C")
+        print(line)
 
 if __name__ == "__main__":
     main()

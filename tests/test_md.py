@@ -368,10 +368,10 @@ def test_neighbour_lists_and_cell_scans_follow_the_same_trajectory(monkeypatch, 
 def test_prefetching_changes_nothing(monkeypatch, phi, heating, alpha):
     """The prefetches of large systems (FETCH_PARTICLES; from packing 0.2,
     FETCH_PARTICLES_DENSE, with cell scans also the cells' first rows, and
-    from FETCH_LINKS_PARTICLES their links) are
-    hints to the cache only: with them forced on, a small run (cell scans at
-    0.1 and 0.3, and neighbour lists under white noise at 0.3 and at 0.4) ends
-    in the same state bit for bit as without."""
+    from FETCH_LINKS_PARTICLES their links) are hints to the cache only: with
+    them forced on, a small run (cell scans at 0.1 and 0.3, and neighbour
+    lists under white noise at 0.3 and at 0.4) ends in the same state bit for
+    bit as without."""
     from granmix.md import _engine as E
 
     mix = Mixture.create([1.0, 0.5], [1.0, 0.7], [1.0, 1.0], alpha, dim=3, packing=phi)
