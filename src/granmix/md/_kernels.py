@@ -221,7 +221,7 @@ def tree_fill(tk, tw, keys):
 
 # ------------------------------------------------------------- scanning
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _scan_cell(pv, head, nxt, i, skip, c2, t, L0, L1, L2, best, bp):
+def _scan_cell(pv, head, nxt, cnt, fetch, i, skip, c2, t, L0, L1, L2, best, bp):
     j = head[np.uint64(c2)]
     while j >= 0:
         if j != i and j != skip:
@@ -229,6 +229,8 @@ def _scan_cell(pv, head, nxt, i, skip, c2, t, L0, L1, L2, best, bp):
             if dt < best:
                 best = dt
                 bp = j
+                if fetch:  # its counter, read when the scan ends
+                    _prefetch1(cnt, np.uint64(j))
         j = nxt[np.uint64(j)]
     return best, bp
 
@@ -284,14 +286,17 @@ def fill_occupancy(head, occ):
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _scan_block(pv, cc, head, occ, nxt, i, skip, t, g, ig, x0, x1, y0, y1, z0, z1, best, bp):
+def _scan_block(pv, cc, head, occ, nxt, cnt, fetch, i, skip, t, g, ig, x0, x1, y0, y1, z0, z1,
+                best, bp):
     """Best (dt, partner) over the cells at offsets [x0, x1] x [y0, y1] x [z0, z1]
     from i's cell (i at time t) among the contacts earlier than ``best``, the
     particle ``skip`` left out (see _rescan; -1: none).  From a
     cell away from the box faces (most cells) the neighbours are at fixed offsets
     of the cell index, and only the occupied ones (bits of ``occ``) are walked;
     only on the faces is each one's coordinate wrapped (a third of the
-    instructions of the cell walk at packing 0.1, docs/md.md)."""
+    instructions of the cell walk at packing 0.1, docs/md.md).  ``fetch``: start
+    fetching the counter of each new best candidate (a prefetch: no effect on
+    results)."""
     L0, L1, L2 = g[0], g[1], g[2]
     n1, n2 = ig[1], ig[2]
     u = np.uint64(i)  # >= 0: no wrap-around code
@@ -307,7 +312,8 @@ def _scan_block(pv, cc, head, occ, nxt, i, skip, t, g, ig, x0, x1, y0, y1, z0, z
                 while bits != 0:
                     q = np.int64(trailing_zeros(bits))
                     bits &= bits - np.uint64(1)
-                    best, bp = _scan_cell(pv, head, nxt, i, skip, b + q, t, L0, L1, L2, best, bp)
+                    best, bp = _scan_cell(pv, head, nxt, cnt, fetch, i, skip, b + q, t, L0, L1,
+                                          L2, best, bp)
         return best, bp
     n0 = ig[0]
     for ox in range(x0, x1 + 1):
@@ -320,27 +326,28 @@ def _scan_block(pv, cc, head, occ, nxt, i, skip, t, g, ig, x0, x1, y0, y1, z0, z
             for oz in range(z0, z1 + 1):
                 z2 = cz + oz
                 z2 = z2 + n2 if z2 < 0 else (z2 - n2 if z2 >= n2 else z2)
-                best, bp = _scan_cell(pv, head, nxt, i, skip, base + z2, t, L0, L1, L2, best, bp)
+                best, bp = _scan_cell(pv, head, nxt, cnt, fetch, i, skip, base + z2, t, L0, L1,
+                                      L2, best, bp)
     return best, bp
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _full_scan(pv, cc, head, occ, nxt, i, skip, t, g, ig):
+def _full_scan(pv, cc, head, occ, nxt, cnt, fetch, i, skip, t, g, ig):
     """Best (dt, partner) over the 3^d neighbour cells of i (i at time t), the
     particle ``skip`` left out (-1: none)."""
-    return _scan_block(pv, cc, head, occ, nxt, i, skip, t, g, ig, -1, 1, -1, 1, ig[3], ig[4],
-                       INF, -1)
+    return _scan_block(pv, cc, head, occ, nxt, cnt, fetch, i, skip, t, g, ig, -1, 1, -1, 1, ig[3],
+                       ig[4], INF, -1)
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _layer_scan(pv, cc, head, occ, nxt, i, t, g, ig, axis, up, best, bp):
+def _layer_scan(pv, cc, head, occ, nxt, cnt, fetch, i, t, g, ig, axis, up, best, bp):
     """Scan the layer of cells that became neighbours after a crossing."""
     s = 1 if up else -1
     x0, x1 = (s, s) if axis == 0 else (-1, 1)
     y0, y1 = (s, s) if axis == 1 else (-1, 1)
     z0, z1 = (s, s) if axis == 2 else (ig[3], ig[4])
-    return _scan_block(pv, cc, head, occ, nxt, i, -1, t, g, ig, x0, x1, y0, y1, z0, z1, best,
-                       bp)
+    return _scan_block(pv, cc, head, occ, nxt, cnt, fetch, i, -1, t, g, ig, x0, x1, y0, y1, z0, z1,
+                       best, bp)
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
@@ -431,7 +438,7 @@ def rebuild(pv, cell, cc, head, occ, nxt, prv, cnt, ev_p, ev_cnt, cand_t, cand_p
     fill_occupancy(head, occ)
     tree_fill(tk, tw, np.full(n, INF))
     for i in range(n):
-        dtc, pc = _full_scan(pv, cc, head, occ, nxt, i, -1, t, g, ig)
+        dtc, pc = _full_scan(pv, cc, head, occ, nxt, cnt, False, i, -1, t, g, ig)
         if pc >= 0:
             cand_cnt[i] = cnt[pc]
         _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, tk, tw, dtc, pc)
@@ -844,8 +851,8 @@ def spatial_sort(pv, species, cnt, kick_t, tlast, cell, cc, head, occ, nxt, prv,
 
 
 @njit(cache=True, inline="always", fastmath=FAST, error_model="numpy")
-def _rescan(lists, i, skip, t, pv, ctr, nbr, nn, cc, head, occ, nxt, cnt, ev_p, ev_cnt, cand_t,
-            cand_p, cand_cnt, kick_t, tk, tw, g, ig, top=False):
+def _rescan(lists, fetch, i, skip, t, pv, ctr, nbr, nn, cc, head, occ, nxt, cnt, ev_p, ev_cnt,
+            cand_t, cand_p, cand_cnt, kick_t, tk, tw, g, ig, top=False):
     """Schedule i (at time t) afresh: from its neighbour list, or from its 3^d cells.
     ``skip``: the partner of the collision (or of the receding pair) that i has just
     had, or -1: the two recede, so their pair is not tested again (as in
@@ -855,7 +862,7 @@ def _rescan(lists, i, skip, t, pv, ctr, nbr, nn, cc, head, occ, nxt, cnt, ev_p, 
     if lists:
         _schedule(i, skip, t, pv, ctr, nbr, nn, cnt, ev_p, ev_cnt, kick_t, tk, tw, g)
         return
-    dtc, pc = _full_scan(pv, cc, head, occ, nxt, i, skip, t, g, ig)
+    dtc, pc = _full_scan(pv, cc, head, occ, nxt, cnt, fetch, i, skip, t, g, ig)
     if pc >= 0:
         cand_cnt[np.uint64(i)] = cnt[np.uint64(pc)]
     _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t, tk, tw, dtc, pc,
@@ -971,7 +978,10 @@ def _events(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_
     tree (``_fetch_path``) and the cell-list heads around both particles
     (``_fetch_cells``) or the rows of its neighbours into the cache; with cell
     scans, before the rescans, the cell-list heads around the likely next
-    event's particle and its partner's row, counter and cell coordinates; at
+    event's particle, its species and time of last collision, and its
+    partner's row, counter, cell coordinates, species, time of last collision
+    and kick time; during each scan, the counter of every new best candidate
+    (read when the scan ends); at
     its end the cell-list heads around the next event's particle or the
     neighbour list of its partner; ipar[8] == 2 (cell scans at higher packing):
     also the rows of the first particle in each of those cells
@@ -1121,7 +1131,8 @@ def _events(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_
             pc = cand_p[iu]
             if pc < 0 or (cnt[np.uint64(pc)] == cand_cnt[iu] and cand_t[iu] >= t):
                 dtc = cand_t[iu] - t if pc >= 0 else INF
-                dtc, pc = _layer_scan(pv, cc, head, occ, nxt, i, t, g, ig, ax, up, dtc, pc)
+                dtc, pc = _layer_scan(pv, cc, head, occ, nxt, cnt, fetch, i, t, g, ig, ax, up, dtc,
+                                      pc)
                 if pc >= 0:
                     cand_cnt[iu] = cnt[np.uint64(pc)]
                 _finish(i, t, pv, cc, g, ig, cnt, ev_p, ev_cnt, cand_t, cand_p, kick_t,
@@ -1138,10 +1149,15 @@ def _events(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_
                 _prefetch(pv, qu, 7)
                 _prefetch1(cnt, qu)
                 _prefetch(cc, qu, 0)
+                _prefetch1(species, qu)
+                _prefetch1(tlast, qu)
+                _prefetch1(kick_t, qu)
+            _prefetch1(species, u_next)
+            _prefetch1(tlast, u_next)
         rs = r1  # each of a colliding pair skips the other
         while r0 >= 0:
-            _rescan(lists, r0, rs, t, pv, ctr, nbr, nn, cc, head, occ, nxt, cnt, ev_p, ev_cnt,
-                    cand_t, cand_p, cand_cnt, kick_t, tk, tw, g, ig, r0 == i)
+            _rescan(lists, fetch, r0, rs, t, pv, ctr, nbr, nn, cc, head, occ, nxt, cnt, ev_p,
+                    ev_cnt, cand_t, cand_p, cand_cnt, kick_t, tk, tw, g, ig, r0 == i)
             rs = r0
             r0 = r1
             r1 = -1
