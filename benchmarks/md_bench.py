@@ -13,7 +13,8 @@ load that waits on the one before, at random places of a block as large as
 that size's state, and a fit of the cost to it; the bytes of state per
 particle. Each run starts from the lattice, melts for 30 collisions per
 particle (not timed; 5 for the cost-per-collision points), then times a fixed
-number of collisions as a run does them: in steps of the default length
+number of collisions (at least 10^6 at each configuration, as many as the
+peer's run; about 2x10^6 at each scaling size) as a run does them: in steps of the default length
 (``DEFAULT_STEP``, 1 collision per particle: records at every step's end, g(r)
 and the overlap check every ``GR_EVERY`` = 5), CPU time of this process, so
 that other load on the machine counts less; wall time printed beside it.
@@ -170,11 +171,13 @@ def main(argv=None):
               (108000, 0.1, 1.0), (108000, 0.3, 1.0), (108000, 0.45, 1.0),
               (10976, 0.3, 0.6), (10976, 0.45, 0.6)]
     for n, phi, ratio in points if not args.scaling_only else []:
-        coll = per if n < 50000 else per / 4
+        # at least 10^6 collisions a timing, as many as the peer's run (>= 1 s: its
+        # CPU clock ticks), so that both see the machine over as long a time
+        coll = max(per if n < 50000 else per / 4, 2e6 / n)
         rep = build(n, phi, ratio, collisions=coll, steps=k)
         rates = []
         cps, wps, epc = timed(rep, k, lambda: rates.append(
-            peer(n, phi, ratio, max(coll * n / 2, 1e6))))  # >= 1 s: CPU clock ticks
+            peer(n, phi, ratio, coll * n / 2)))
         p = None if rates[0] is None else max(rates)
         name = f"{n} one species phi={phi}" if ratio == 1 else f"{n} binary 0.6 phi={phi}"
         print(f"{name:<38} {cps / 1e6:>12.3f} {wps / 1e6:>8.3f} {epc:>11.2f} "
