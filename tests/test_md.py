@@ -364,14 +364,15 @@ def test_neighbour_lists_and_cell_scans_follow_the_same_trajectory(monkeypatch, 
 
 
 @pytest.mark.parametrize("phi,heating,alpha", [(0.1, None, 1.0), (0.3, None, 0.8),
+                                               (0.1, WhiteNoise(), 0.8),
                                                (0.3, WhiteNoise(), 0.8), (0.4, None, 0.9)])
 def test_prefetching_changes_nothing(monkeypatch, phi, heating, alpha):
     """The prefetches of large systems (FETCH_PARTICLES; from packing 0.2,
     FETCH_PARTICLES_DENSE, with cell scans also the cells' first rows, and
     from FETCH_LINKS_PARTICLES their links) are hints to the cache only: with
-    them forced on, a small run (cell scans at 0.1 and 0.3, and neighbour
-    lists under white noise at 0.3 and at 0.4) ends in the same state bit for
-    bit as without."""
+    them forced on, a small run (cell scans at 0.1 and 0.3, elastic, inelastic
+    and under white noise, and neighbour lists under white noise at 0.3 and
+    at 0.4) ends in the same state bit for bit as without."""
     from granmix.md import _engine as E
 
     mix = Mixture.create([1.0, 0.5], [1.0, 0.7], [1.0, 1.0], alpha, dim=3, packing=phi)
@@ -382,7 +383,7 @@ def test_prefetching_changes_nothing(monkeypatch, phi, heating, alpha):
         monkeypatch.setattr(E, "FETCH_LINKS_PARTICLES", 0 if on else 10**9)
         rep = _replica(mix, heating, particles=500, collisions=3.0, step=0.5)
         assert rep.ipar[8] == ((3 if phi >= E.FETCH_ROWS_PACKING else 1) if on else 0)
-        assert rep.lists == (phi > 0.35 or heating is not None)
+        assert rep.lists == (phi > 0.35 or (heating is not None and phi >= 0.25))
         rep.advance(rep.n_steps)
         states.append([np.asarray(getattr(rep, k)).tobytes() for k in rep.STATE])
     assert states[0] == states[1]
