@@ -14,10 +14,11 @@ that size's state, and a fit of the cost to it; the bytes of state per
 particle. Each run starts from the lattice, melts for 30 collisions per
 particle (not timed; 5 for the cost-per-collision points), then times a fixed
 number of collisions (at least 10^6 at each configuration, as many as the
-peer's run; about 2x10^6 at each scaling size) as a run does them: in steps of the default length
-(``DEFAULT_STEP``, 1 collision per particle: records at every step's end, g(r)
-and the overlap check every ``GR_EVERY`` = 5), CPU time of this process, so
-that other load on the machine counts less; wall time printed beside it.
+peer's run; 0.5-2x10^6 at each scaling size) as a run does them: in steps
+of the default length (``DEFAULT_STEP``, 1 collision per particle: records
+at every step's end, g(r) and the overlap check every ``GR_EVERY`` = 5), CPU
+time of this process, so that other load on the machine counts less; wall
+time printed beside it.
 
 A peer code is measured in the same run when GRANMIX_PEER_EDMD holds a
 command line with the placeholders {particles}, {packing}, {ratio}
@@ -217,7 +218,7 @@ def scaling(sizes, per, k):
     such waits per collision that the growth implies."""
     print("\ncost per collision, one species, phi = 0.3 (sizes interleaved)")
     sizes = [int(n) for n in sizes]
-    # about 2e6 collisions a timing at every size (seconds, not milliseconds: a
+    # 0.5-2e6 collisions a timing at every size (seconds, not milliseconds: a
     # short step of a small system is mostly its records and the clock's grain)
     colls = [max(1.0, min(25 * per, 4e6 / n)) for n in sizes]
     reps = [build(n, 0.3, collisions=c, melt=MELT_SCALING, steps=k)
