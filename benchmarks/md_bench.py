@@ -189,9 +189,10 @@ def main(argv=None):
         # its steps alternate with those of the elastic binary, so that the ratio
         # compares the two at the same moments of the run
         k2 = max(k, 3)
-        rep = build(10976, phi, 0.6, alpha=0.9, heating=WhiteNoise(), collisions=per,
+        per_w = max(per, 2e6 / 10976)  # at least 10^6 collisions a step, as above
+        rep = build(10976, phi, 0.6, alpha=0.9, heating=WhiteNoise(), collisions=per_w,
                     steps=k2)
-        elastic = build(10976, phi, 0.6, collisions=per, steps=k2)
+        elastic = build(10976, phi, 0.6, collisions=per_w, steps=k2)
         pairs = [(_timed_step(rep), _timed_step(elastic)) for _ in range(k2)]
         cps, wps, epc = max((w for w, _ in pairs), key=lambda r: r[0])
         best_elastic = max(e[0] for _, e in pairs)
