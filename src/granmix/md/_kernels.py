@@ -981,9 +981,13 @@ def _events(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_
     event's particle, its species and time of last collision, and its
     partner's row, counter, cell coordinates, species, time of last collision
     and kick time; during each scan, the counter of every new best candidate
-    (read when the scan ends); at
-    its end the cell-list heads around the next event's particle or the
-    neighbour list of its partner; ipar[8] == 2 (cell scans at higher packing):
+    (read when the scan ends); at its end the cell-list heads around the next
+    event's particle or the neighbour list of its partner.  Some of these
+    repeat a prefetch of the event before (the partner's row, path and cell
+    coordinates, the next particle's heads): leaving the repeats out was
+    slower (paired 0.969 at 10^6 particles, docs/md.md, *The side-data
+    round*), a line asked for one event early being often evicted from this
+    machine's small share of the cache.  ipar[8] == 2 (cell scans at higher packing):
     also the rows of the first particle in each of those cells
     (``_fetch_rows``), and between the rescans of a colliding pair those of
     the partner's cells; ipar[8] == 3: and their links to the next particle
