@@ -119,14 +119,18 @@ def test_push_apart_gives_up_where_no_packing_exists():
     assert _all_pairs_gap(pos, rad, box, 3) >= 0.05 - 1e-9
 
 
-@pytest.mark.parametrize("dim,phi,mass,diameter", [
-    (3, 0.45, [1.0, 0.216], [1.0, 0.6]), (3, 0.05, [1.0], [1.0]), (2, 0.6, [1.0, 4.0], [1.0, 2.0])])
-def test_pair_sampling_against_all_pairs(dim, phi, mass, diameter):
+@pytest.mark.parametrize("dim,phi,mass,diameter,particles", [
+    (3, 0.45, [1.0, 0.216], [1.0, 0.6], 400), (3, 0.05, [1.0], [1.0], 400),
+    (2, 0.6, [1.0, 4.0], [1.0, 2.0], 400), (3, 0.45, [1.0], [1.0], 40),
+    (3, 0.3, [1.0], [1.0], 60)])
+def test_pair_sampling_against_all_pairs(dim, phi, mass, diameter, particles):
     """The g(r) histogram and the smallest gap of the cell-ordered pair sweep
     (``_near_pairs``) against every pair by brute force, with the periodic
-    images, on a melted state: the same counts bin by bin, the same gap."""
+    images, on a melted state: the same counts bin by bin, the same gap (also
+    in boxes of 3 sampling cells along each axis, where a column's forward
+    cells wrap at both z faces, and in 2D, one cell along z)."""
     mix = Mixture.create(mass, diameter, [1.0] * len(mass), 1.0, dim=dim, packing=phi)
-    rep = _replica(mix, particles=400, collisions=3.0, step=1.0)
+    rep = _replica(mix, particles=particles, collisions=3.0, step=1.0)
     rep.advance(3)
     width, nbins, ns = 0.1, 20, len(mass)
     hist = np.zeros((ns, ns, nbins))

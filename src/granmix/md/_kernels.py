@@ -790,20 +790,23 @@ def _coarse(pv, t, g, dim, m, mass, species, temp_mix):
     cm = np.zeros(ncell)
     cn = np.zeros(ncell)
     cp = np.zeros((ncell, 3))
+    inv = np.empty(3)  # coarse cells per unit length (no division per particle)
+    for k in range(3):
+        inv[k] = m / g[k]
     vsq = 0.0
     n = pv.shape[0]
     for i in range(n):
         idx = 0
+        dt = t - pv[i, 6]
         for k in range(dim):
-            x = pv[i, k] + pv[i, 3 + k] * (t - pv[i, 6])
-            L = g[k]
-            x = x - L * math.floor(x / L)
-            ck = int(x / L * m)
-            if ck >= m:
-                ck = m - 1
+            # the coarse cell along k of the position at t, wrapped into the box
+            ck = int(math.floor((pv[i, k] + pv[i, 3 + k] * dt) * inv[k]))
+            if ck < 0 or ck >= m:  # rare: no integer division otherwise
+                ck %= m
             idx = idx * m + ck
         mi = mass[species[i]]
-        vi = pv[i, 7] ** dim  # the particle's volume, up to a constant
+        r = pv[i, 7]
+        vi = r * r * r if dim == 3 else r * r  # the particle's volume, up to a constant
         cm[idx] += mi
         cn[idx] += vi
         vsq += vi * vi
@@ -1220,6 +1223,8 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
     t_target = fpar[3]
     hw = fpar[5]
     nbins = hist.shape[1]
+    half = nbins // 2
+    hsc = np.empty(ns)
     outT = np.empty(ns)
     outq = np.empty(ns)
     ucom = np.empty(3)
@@ -1273,12 +1278,17 @@ def _steps(lists_t, pv, ctr, nbr, nn, species, cnt, ev_p, ev_cnt, cand_t, cand_p
         rec_flow[ks] = flow
         rec_dens[ks] = dens
         if ipar[4] != 0 and kstep >= ipar[2]:
+            # bin floor(w hsc[s]) + nbins/2 of each velocity component w about
+            # the centre of mass, bins of 2 hw / nbins thermal speeds
+            # v0 = sqrt(2 T_s / m_s) (the DSMC engine's binning; one scale per
+            # species, no division per particle)
+            for s in range(ns):
+                hsc[s] = nbins / (2.0 * hw * math.sqrt(2.0 * outT[s] / mass[s]))
             for i in range(n):
                 s = species[i]
-                v0 = math.sqrt(2.0 * outT[s] / mass[s])
+                sc = hsc[s]
                 for k in range(dim):
-                    c = (pv[i, 3 + k] - ucom[k]) / v0
-                    b_ = int(math.floor((c + hw) / (2.0 * hw) * nbins))
+                    b_ = int(math.floor((pv[i, 3 + k] - ucom[k]) * sc)) + half
                     if 0 <= b_ < nbins:
                         hist[s, b_] += 1.0
         again = False
@@ -1371,15 +1381,19 @@ def _near_range(sp, ss, q0, lo, hi, g, best, width, nbins, hist):
     histogram of the gaps below ``width``; the square root only for a pair that
     can count: r < sigma (1 + max(best, width))."""
     x0, y0, z0, r0 = sp[q0, 0], sp[q0, 1], sp[q0, 2], sp[q0, 3]
+    # the bound's factor at the range's start: best only decreases, so it
+    # stays a bound (a pair it lets through is tested exactly below)
+    f = (1.0 + max(best, width)) * (1.0 + 1e-9)
+    L0, L1, L2 = g[0], g[1], g[2]
     for q in range(lo, hi):
-        dx = _wrap(sp[q, 0] - x0, g[0])
-        dy = _wrap(sp[q, 1] - y0, g[1])
-        dz = _wrap(sp[q, 2] - z0, g[2])
-        s = r0 + sp[q, 3]
+        dx = _wrap(sp[q, 0] - x0, L0)
+        dy = _wrap(sp[q, 1] - y0, L1)
+        dz = _wrap(sp[q, 2] - z0, L2)
+        lim = (r0 + sp[q, 3]) * f
         d2 = dx * dx + dy * dy + dz * dz
-        lim = s * (1.0 + max(best, width)) * (1.0 + 1e-9)
         if d2 >= lim * lim:
             continue
+        s = r0 + sp[q, 3]
         x = math.sqrt(d2) / s - 1.0
         if x < best:
             best = x
@@ -1402,28 +1416,31 @@ def _near_pairs(pv, species, t, g, rc, ns, width, nbins, hist):
     n = pos.shape[0]
     # the particles' positions, radii and species in cell order (contiguous
     # loads); each pair of cells once: a cell with the half of its 3^d
-    # neighbours after it in the order of the offsets (ox, oy, oz), which maps
-    # to distinct cells as an axis has 1 or at least 3 cells; the pairs within
-    # a cell as (q0, q) with q > q0 in cell order.  The particles of cells next
-    # to each other in that order (a column along z) are one range of rows.
+    # neighbours after it, taken by columns along z (the cells of a column are
+    # one range of rows): the own column's next cell, and the 3 cells around
+    # the cell's z in each of the columns after its own in the order of the
+    # offsets (ox, oy) (the offsets map to distinct cells as an axis has 1 or
+    # at least 3 cells); the pairs within a cell as (q0, q) with q > q0 in
+    # cell order.  A cell away from the z faces thus takes 1 + 4 ranges of
+    # rows (13 cell lookups and their merging cost twice as much at packing
+    # 0.1, where most cells are empty).
     sp = np.empty((n, 4))
     ss = np.empty(n, dtype=np.int64)
     for q in range(n):
         i = order[q]
         sp[q, 0], sp[q, 1], sp[q, 2], sp[q, 3] = pos[i, 0], pos[i, 1], pos[i, 2], pv[i, 7]
         ss[q] = species[i]
-    fwd = np.empty((13, 3), dtype=np.int64)  # the offsets after (0, 0, 0)
-    nf = 0
-    for ox in range(-1 if nc[0] > 1 else 0, 2 if nc[0] > 1 else 1):
-        for oy in range(-1 if nc[1] > 1 else 0, 2 if nc[1] > 1 else 1):
-            for oz in range(-1 if nc[2] > 1 else 0, 2 if nc[2] > 1 else 1):
-                if ox > 0 or (ox == 0 and (oy > 0 or (oy == 0 and oz > 0))):
-                    fwd[nf, 0], fwd[nf, 1], fwd[nf, 2] = ox, oy, oz
-                    nf += 1
-    rlo = np.empty(13, dtype=np.int64)  # ranges of rows of a cell's forward cells
-    rhi = np.empty(13, dtype=np.int64)
-    best = INF
     n0, n1, n2 = nc[0], nc[1], nc[2]
+    fwd = np.empty((4, 2), dtype=np.int64)  # the columns after (0, 0)
+    nf = 0
+    for ox in range(-1 if n0 > 1 else 0, 2 if n0 > 1 else 1):
+        for oy in range(-1 if n1 > 1 else 0, 2 if n1 > 1 else 1):
+            if ox > 0 or (ox == 0 and oy > 0):
+                fwd[nf, 0], fwd[nf, 1] = ox, oy
+                nf += 1
+    rlo = np.empty(10, dtype=np.int64)  # ranges of rows of a cell's forward cells
+    rhi = np.empty(10, dtype=np.int64)
+    best = INF
     cx, cy, cz = 0, 0, -1  # the cell's coordinates, counted along (no divisions:
     for c in range(n0 * n1 * n2):  # they were 0.4 of 1.4 ms at 10,976, packing 0.1)
         cz += 1
@@ -1438,19 +1455,28 @@ def _near_pairs(pv, species, t, g, rc, ns, width, nbins, hist):
             continue
         own = b  # the cell's own rows after q0 reach up to here
         nr = 0
-        for k in range(nf):
-            c2 = ((_wrapc(cx + fwd[k, 0], n0) * n1 + _wrapc(cy + fwd[k, 1], n1)) * n2
-                  + _wrapc(cz + fwd[k, 2], n2))
-            lo, hi = start[c2], start[c2 + 1]
-            if lo == hi:
-                continue
-            if lo == own:
-                own = hi
-            elif nr > 0 and lo == rhi[nr - 1]:
-                rhi[nr - 1] = hi
+        if n2 > 1:  # the next cell of the own column
+            if cz + 1 < n2:
+                own = start[c + 2]
             else:
-                rlo[nr], rhi[nr] = lo, hi
+                rlo[nr], rhi[nr] = start[c + 1 - n2], start[c + 2 - n2]
                 nr += 1
+        for k in range(nf):
+            cb = (_wrapc(cx + fwd[k, 0], n0) * n1 + _wrapc(cy + fwd[k, 1], n1)) * n2
+            if n2 == 1:
+                rlo[nr], rhi[nr] = start[cb], start[cb + 1]
+                nr += 1
+            elif 0 < cz < n2 - 1:
+                rlo[nr], rhi[nr] = start[cb + cz - 1], start[cb + cz + 2]
+                nr += 1
+            elif cz == 0:
+                rlo[nr], rhi[nr] = start[cb], start[cb + 2]
+                rlo[nr + 1], rhi[nr + 1] = start[cb + n2 - 1], start[cb + n2]
+                nr += 2
+            else:
+                rlo[nr], rhi[nr] = start[cb + n2 - 2], start[cb + n2]
+                rlo[nr + 1], rhi[nr + 1] = start[cb], start[cb + 1]
+                nr += 2
         for q0 in range(a, b):
             best = _near_range(sp, ss, q0, q0 + 1, own, g, best, width, nbins, hist)
             for r in range(nr):
