@@ -29,10 +29,13 @@ back to back in this run (on a loaded machine the wall-time rates depend on
 what else runs; the CPU time much less).
 
     python benchmarks/md_bench.py [--quick] [--scaling 1e4 1e5 1e6] [--scaling-only]
-        [--repeat K]
+        [--repeat K] [--points N:PACKING[:RATIO] ...]
 
 With ``--repeat K`` each point is timed K times (granmix and the peer
-alternating) and the fastest of each is kept.
+alternating) and the fastest of each is kept; with a peer, the median and
+range of the K ratios of a granmix step to the peer run after it are
+printed below the table.  ``--points`` times only the configurations named
+(for example ``--points 10976:0.1 10976:0.45``), then stops.
 """
 
 from __future__ import annotations
@@ -76,13 +79,31 @@ def build(particles, packing, ratio=1.0, alpha=1.0, heating=None, seed=1, collis
     return rep
 
 
-def timed(rep, repeat=1, between=None):
+def parse_point(ap, text):
+    """(particles, packing, diameter ratio) of a ``--points`` entry N:PACKING[:RATIO]."""
+    parts = text.split(":")
+    try:
+        if len(parts) not in (2, 3):
+            raise ValueError
+        n, phi = int(parts[0]), float(parts[1])
+        ratio = float(parts[2]) if len(parts) == 3 else 1.0
+    except ValueError:
+        ap.error(f"--points: N:PACKING[:RATIO] expected, got {text!r}")
+    if n < 2 or not 0.0 < phi < 0.5 or not 0.0 < ratio <= 1.0:
+        ap.error(f"--points: N >= 2, 0 < PACKING < 0.5 and 0 < RATIO <= 1, got {text!r}")
+    return n, phi, ratio
+
+
+def timed(rep, repeat=1, between=None, steps=None):
     """(collisions per CPU second, per wall second, events per collision): the
     fastest of ``repeat`` steps (``between()`` called after each, e.g. the peer's
-    run, so that the two alternate)."""
+    run, so that the two alternate); each step's figures appended to ``steps``
+    if given."""
     best = None
     for _ in range(repeat):
         r = _timed_step(rep)
+        if steps is not None:
+            steps.append(r)
         best = r if best is None or r[0] > best[0] else best
         if between is not None:
             between()
@@ -160,9 +181,13 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=1,
                     help="time each point this many times, alternating with the peer, and "
                          "keep the fastest of each (single runs scatter by 0.05-0.3)")
+    ap.add_argument("--points", nargs="+", default=None, metavar="N:PACKING[:RATIO]",
+                    help="only these configurations of the table (no binary under white "
+                         "noise, no scaling)")
     args = ap.parse_args(argv)
     if args.repeat < 1:
         ap.error("--repeat: at least 1")
+    chosen = None if args.points is None else [parse_point(ap, p) for p in args.points]
     k = args.repeat
     per = 4.0 if args.quick else 20.0
     build(500, 0.3, collisions=2.0, melt=2.0)  # compile
@@ -171,20 +196,32 @@ def main(argv=None):
     points = [(10976, 0.1, 1.0), (10976, 0.3, 1.0), (10976, 0.45, 1.0),
               (108000, 0.1, 1.0), (108000, 0.3, 1.0), (108000, 0.45, 1.0),
               (10976, 0.3, 0.6), (10976, 0.45, 0.6)]
+    if chosen is not None:
+        points = chosen
+    paired = []
     for n, phi, ratio in points if not args.scaling_only else []:
         # at least 10^6 collisions a timing, as many as the peer's run (>= 1 s: its
         # CPU clock ticks), so that both see the machine over as long a time
         coll = max(per if n < 50000 else per / 4, 2e6 / n)
         rep = build(n, phi, ratio, collisions=coll, steps=k)
         rates = []
+        steps = []
         cps, wps, epc = timed(rep, k, lambda: rates.append(
-            peer(n, phi, ratio, coll * n / 2)))
+            peer(n, phi, ratio, coll * n / 2)), steps)
         p = None if rates[0] is None else max(rates)
+        if p is not None and p == p:
+            paired.append((n, phi, ratio, [g[0] / q for g, q in zip(steps, rates)]))
         name = f"{n} one species phi={phi}" if ratio == 1 else f"{n} binary 0.6 phi={phi}"
         print(f"{name:<38} {cps / 1e6:>12.3f} {wps / 1e6:>8.3f} {epc:>11.2f} "
               f"{state_bytes(rep):>10.0f} "
               f"{'-' if p is None or p != p else f'{p / 1e6:.3f}':>9} "
               f"{'-' if p is None or p != p else f'{cps / p:.2f}':>6}")
+    for n, phi, ratio, r in paired:
+        print(f"{n} {'one species' if ratio == 1 else 'binary 0.6'} phi={phi}: granmix/peer "
+              f"of the {len(r)} alternated pairs: median {np.median(r):.2f}, "
+              f"{min(r):.2f} to {max(r):.2f}")
+    if chosen is not None:
+        return
     for phi in (0.3,) if not args.scaling_only else ():
         # its steps alternate with those of the elastic binary, so that the ratio
         # compares the two at the same moments of the run
