@@ -29,13 +29,17 @@ back to back in this run (on a loaded machine the wall-time rates depend on
 what else runs; the CPU time much less).
 
     python benchmarks/md_bench.py [--quick] [--scaling 1e4 1e5 1e6] [--scaling-only]
-        [--repeat K] [--points N:PACKING[:RATIO] ...]
+        [--repeat K] [--points N:PACKING[:RATIO] ...] [--bare]
 
 With ``--repeat K`` each point is timed K times (granmix and the peer
 alternating) and the fastest of each is kept; with a peer, the median and
 range of the K ratios of a granmix step to the peer run after it are
 printed below the table.  ``--points`` times only the configurations named
-(for example ``--points 10976:0.1 10976:0.45``), then stops.
+(for example ``--points 10976:0.1 10976:0.45``), then stops.  ``--bare``
+times every replica without the measurements that a peer's timing has no
+counterpart of (g(r) and the overlap checks, the velocity histograms, the
+homogeneity indices): the event loop and the step records alone, beside the
+default, a run as a user's run makes it.
 """
 
 from __future__ import annotations
@@ -76,7 +80,23 @@ def build(particles, packing, ratio=1.0, alpha=1.0, heating=None, seed=1, collis
     rep = Replica(cfg)
     rep.advance(rep.n_burn)  # melt the lattice
     rep.bench_steps = int(round(collisions / step))  # steps per timing
+    if BARE[0]:
+        measurements_off(rep)
     return rep
+
+
+#: set by --bare: the replicas timed without their measurements
+BARE = [False]
+
+
+def measurements_off(rep):
+    """Stop the measurements of a replica that a peer's timing has no
+    counterpart of: the g(r) samples (and overlap checks), the velocity
+    histograms and the homogeneity indices (the species temperatures, the
+    virial and the pair counts of each step are still recorded)."""
+    rep.gr_every = 2**62
+    rep.ipar[4] = 0
+    rep.ipar[9] = 2**62
 
 
 def parse_point(ap, text):
@@ -181,6 +201,9 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=1,
                     help="time each point this many times, alternating with the peer, and "
                          "keep the fastest of each (single runs scatter by 0.05-0.3)")
+    ap.add_argument("--bare", action="store_true",
+                    help="time the replicas without g(r), velocity histograms and "
+                         "homogeneity indices (the event loop and the step records alone)")
     ap.add_argument("--points", nargs="+", default=None, metavar="N:PACKING[:RATIO]",
                     help="only these configurations of the table (no binary under white "
                          "noise, no scaling)")
@@ -188,6 +211,7 @@ def main(argv=None):
     if args.repeat < 1:
         ap.error("--repeat: at least 1")
     chosen = None if args.points is None else [parse_point(ap, p) for p in args.points]
+    BARE[0] = args.bare
     k = args.repeat
     per = 4.0 if args.quick else 20.0
     build(500, 0.3, collisions=2.0, melt=2.0)  # compile
