@@ -1422,8 +1422,9 @@ def _near_pairs(pv, species, t, g, rc, ns, width, nbins, hist):
     # offsets (ox, oy) (the offsets map to distinct cells as an axis has 1 or
     # at least 3 cells); the pairs within a cell as (q0, q) with q > q0 in
     # cell order.  A cell away from the z faces thus takes 1 + 4 ranges of
-    # rows (13 cell lookups and their merging cost twice as much at packing
-    # 0.1, where most cells are empty).
+    # rows from 5 lookups (13 cells looked up and merged one by one made the
+    # whole sample 1.7 times as slow at packing 0.1, where most cells are
+    # empty; docs/md.md, *The measurements round*).
     sp = np.empty((n, 4))
     ss = np.empty(n, dtype=np.int64)
     for q in range(n):
