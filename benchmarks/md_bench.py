@@ -65,9 +65,10 @@ MELT_SCALING = 5.0
 
 
 def build(particles, packing, ratio=1.0, alpha=1.0, heating=None, seed=1, collisions=10.0,
-          melt=MELT, steps=1):
+          melt=MELT, steps=1, bare=False):
     """A melted replica for ``steps`` timings of ``collisions`` per particle
-    each, run in steps of ``DEFAULT_STEP`` (or of ``collisions`` if fewer)."""
+    each, run in steps of ``DEFAULT_STEP`` (or of ``collisions`` if fewer);
+    with ``bare``, its measurements off (``measurements_off``)."""
     if ratio == 1.0:
         mix = Mixture.create([1.0], [1.0], [1.0], alpha, dim=3, packing=packing)
     else:
@@ -80,13 +81,9 @@ def build(particles, packing, ratio=1.0, alpha=1.0, heating=None, seed=1, collis
     rep = Replica(cfg)
     rep.advance(rep.n_burn)  # melt the lattice
     rep.bench_steps = int(round(collisions / step))  # steps per timing
-    if BARE[0]:
+    if bare:
         measurements_off(rep)
     return rep
-
-
-#: set by --bare: the replicas timed without their measurements
-BARE = [False]
 
 
 def measurements_off(rep):
@@ -211,7 +208,6 @@ def main(argv=None):
     if args.repeat < 1:
         ap.error("--repeat: at least 1")
     chosen = None if args.points is None else [parse_point(ap, p) for p in args.points]
-    BARE[0] = args.bare
     k = args.repeat
     per = 4.0 if args.quick else 20.0
     build(500, 0.3, collisions=2.0, melt=2.0)  # compile
@@ -227,23 +223,22 @@ def main(argv=None):
         # at least 10^6 collisions a timing, as many as the peer's run (>= 1 s: its
         # CPU clock ticks), so that both see the machine over as long a time
         coll = max(per if n < 50000 else per / 4, 2e6 / n)
-        rep = build(n, phi, ratio, collisions=coll, steps=k)
+        rep = build(n, phi, ratio, collisions=coll, steps=k, bare=args.bare)
         rates = []
         steps = []
         cps, wps, epc = timed(rep, k, lambda: rates.append(
             peer(n, phi, ratio, coll * n / 2)), steps)
         p = None if rates[0] is None else max(rates)
+        name = f"{n} one species phi={phi}" if ratio == 1 else f"{n} binary {ratio} phi={phi}"
         if p is not None and p == p:
-            paired.append((n, phi, ratio, [g[0] / q for g, q in zip(steps, rates)]))
-        name = f"{n} one species phi={phi}" if ratio == 1 else f"{n} binary 0.6 phi={phi}"
+            paired.append((name, [g[0] / q for g, q in zip(steps, rates)]))
         print(f"{name:<38} {cps / 1e6:>12.3f} {wps / 1e6:>8.3f} {epc:>11.2f} "
               f"{state_bytes(rep):>10.0f} "
               f"{'-' if p is None or p != p else f'{p / 1e6:.3f}':>9} "
               f"{'-' if p is None or p != p else f'{cps / p:.2f}':>6}")
-    for n, phi, ratio, r in paired:
-        print(f"{n} {'one species' if ratio == 1 else 'binary 0.6'} phi={phi}: granmix/peer "
-              f"of the {len(r)} alternated pairs: median {np.median(r):.2f}, "
-              f"{min(r):.2f} to {max(r):.2f}")
+    for name, r in paired:
+        print(f"{name}: granmix/peer of the {len(r)} alternated pairs: median "
+              f"{np.median(r):.2f}, {min(r):.2f} to {max(r):.2f}")
     if chosen is not None:
         return
     for phi in (0.3,) if not args.scaling_only else ():
@@ -252,8 +247,8 @@ def main(argv=None):
         k2 = max(k, 3)
         per_w = max(per, 2e6 / 10976)  # at least 10^6 collisions a step, as above
         rep = build(10976, phi, 0.6, alpha=0.9, heating=WhiteNoise(), collisions=per_w,
-                    steps=k2)
-        elastic = build(10976, phi, 0.6, collisions=per_w, steps=k2)
+                    steps=k2, bare=args.bare)
+        elastic = build(10976, phi, 0.6, collisions=per_w, steps=k2, bare=args.bare)
         pairs = [(_timed_step(rep), _timed_step(elastic)) for _ in range(k2)]
         cps, wps, epc = max((w for w, _ in pairs), key=lambda r: r[0])
         best_elastic = max(e[0] for _, e in pairs)
@@ -262,10 +257,10 @@ def main(argv=None):
               f"vs elastic binary: {cps / best_elastic:.2f} (median of {k2} alternated "
               f"steps {np.median([w[0] / e[0] for w, e in pairs]):.2f})")
     if args.scaling:
-        scaling(args.scaling, per, k)
+        scaling(args.scaling, per, k, args.bare)
 
 
-def scaling(sizes, per, k):
+def scaling(sizes, per, k, bare=False):
     """The cost per collision at each of ``sizes`` particles (packing 0.3), the
     sizes interleaved: round r times one step of each (the order rotated every
     round; the peer, if any, after each), so that a drift of the machine's speed
@@ -283,7 +278,7 @@ def scaling(sizes, per, k):
     # 0.5-2e6 collisions a timing at every size (seconds, not milliseconds: a
     # short step of a small system is mostly its records and the clock's grain)
     colls = [max(1.0, min(25 * per, 4e6 / n)) for n in sizes]
-    reps = [build(n, 0.3, collisions=c, melt=MELT_SCALING, steps=k)
+    reps = [build(n, 0.3, collisions=c, melt=MELT_SCALING, steps=k, bare=bare)
             for n, c in zip(sizes, colls)]
     chains = [chain(state_bytes(r) * n) for r, n in zip(reps, sizes)]
     ns = [[] for _ in sizes]
